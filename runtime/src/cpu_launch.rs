@@ -1,0 +1,274 @@
+//! The interface between the CPU backend and the CPU code that `#[kernel]` generates: typed
+//! views of the bound columns, and the parallel loops that run a kernel body per particle.
+
+use crate::scalar::Scalar;
+use crate::sdf::SdfScene;
+use crate::sph_kernel::SphKernelKind;
+use crate::svec::SVec;
+use rayon::prelude::*;
+use std::marker::PhantomData;
+use std::sync::atomic::{AtomicI32, AtomicU32, Ordering};
+
+/// A generated CPU kernel for scalar `S` and dimension `D`.
+pub type CpuKernelFn<S, const D: usize> = for<'a> fn(&CpuLaunch<'a, S, D>) -> Reduced<S, D>;
+
+/// The value a reduction kernel returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Reduced<S, const D: usize> {
+    None,
+    Real(S),
+    Vec(SVec<S, D>),
+    U32(u32),
+    I32(i32),
+}
+
+/// A column the kernel writes at `i` (each particle exactly once per launch).
+pub struct OutCol<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _life: PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: an OutCol is only written through `for_each_out`, which visits every index once.
+unsafe impl<T: Send> Send for OutCol<'_, T> {}
+unsafe impl<T: Send> Sync for OutCol<'_, T> {}
+
+impl<'a, T> OutCol<'a, T> {
+    pub fn new(slice: &'a mut [T]) -> Self {
+        OutCol {
+            ptr: slice.as_mut_ptr(),
+            len: slice.len(),
+            _life: PhantomData,
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// The value at `i` before the launch (for `InOut`).
+    ///
+    /// Reads happen only at the index the calling iteration owns.
+    #[inline(always)]
+    pub fn get(&self, i: u32) -> T
+    where
+        T: Copy,
+    {
+        assert!((i as usize) < self.len);
+        // SAFETY: in bounds; only the iteration owning `i` reads or writes index `i`.
+        unsafe { *self.ptr.add(i as usize) }
+    }
+    #[inline(always)]
+    fn set(&self, i: u32, v: T) {
+        assert!((i as usize) < self.len);
+        // SAFETY: in bounds; `for_each_out` gives each index to exactly one iteration.
+        unsafe { *self.ptr.add(i as usize) = v }
+    }
+}
+
+/// A `u32` array written at computed indices (race-free by construction: atomic stores).
+pub struct ScatterU32<'a>(pub &'a [AtomicU32]);
+/// An `i32` array written at computed indices.
+pub struct ScatterI32<'a>(pub &'a [AtomicI32]);
+
+impl ScatterU32<'_> {
+    #[inline(always)]
+    pub fn store(&self, idx: u32, v: u32) {
+        if let Some(a) = self.0.get(idx as usize) {
+            a.store(v, Ordering::Relaxed);
+        }
+    }
+    #[inline(always)]
+    pub fn load(&self, idx: u32) -> u32 {
+        self.0.get(idx as usize).map_or(0, |a| a.load(Ordering::Relaxed))
+    }
+}
+impl ScatterI32<'_> {
+    #[inline(always)]
+    pub fn store(&self, idx: u32, v: i32) {
+        if let Some(a) = self.0.get(idx as usize) {
+            a.store(v, Ordering::Relaxed);
+        }
+    }
+    #[inline(always)]
+    pub fn load(&self, idx: u32) -> i32 {
+        self.0.get(idx as usize).map_or(0, |a| a.load(Ordering::Relaxed))
+    }
+}
+
+/// View a `u32` slice as atomics for the duration of a launch.
+pub fn as_atomic_u32(s: &mut [u32]) -> &[AtomicU32] {
+    // SAFETY: AtomicU32 has the same size and alignment as u32, and the exclusive borrow
+    // guarantees no non-atomic access for the lifetime of the returned slice.
+    unsafe { &*(s as *mut [u32] as *const [AtomicU32]) }
+}
+/// View an `i32` slice as atomics for the duration of a launch.
+pub fn as_atomic_i32(s: &mut [i32]) -> &[AtomicI32] {
+    // SAFETY: as for `as_atomic_u32`.
+    unsafe { &*(s as *mut [i32] as *const [AtomicI32]) }
+}
+
+/// One bound argument, in the order of the kernel's parameters.
+pub enum CpuArg<'a, S, const D: usize> {
+    Real(&'a [S]),
+    Vec(&'a [SVec<S, D>]),
+    U32(&'a [u32]),
+    I32(&'a [i32]),
+    RealOut(OutCol<'a, S>),
+    VecOut(OutCol<'a, SVec<S, D>>),
+    U32Out(OutCol<'a, u32>),
+    I32Out(OutCol<'a, i32>),
+    U32Scatter(ScatterU32<'a>),
+    I32Scatter(ScatterI32<'a>),
+    ParamReal(S),
+    ParamVec(SVec<S, D>),
+    ParamU32(u32),
+    ParamI32(i32),
+}
+
+/// A compressed neighbour list: the neighbours of particle `i` are
+/// `list[offsets[i] .. offsets[i + 1]]`.
+#[derive(Clone, Copy)]
+pub struct NeighborCsr<'a> {
+    pub offsets: &'a [u32],
+    pub list: &'a [u32],
+}
+
+impl<'a> NeighborCsr<'a> {
+    #[inline(always)]
+    pub fn of(&self, i: u32) -> impl Iterator<Item = u32> + 'a {
+        let a = self.offsets[i as usize] as usize;
+        let b = self.offsets[i as usize + 1] as usize;
+        self.list[a..b].iter().copied()
+    }
+}
+
+/// Everything a generated CPU kernel sees.
+pub struct CpuLaunch<'a, S, const D: usize> {
+    /// Number of particles (iterations) of the launch.
+    pub n: usize,
+    pub args: Vec<CpuArg<'a, S, D>>,
+    /// One per `KernelMeta::neighbor_sets` entry.
+    pub neighbors: Vec<NeighborCsr<'a>>,
+    pub sph_kernel: SphKernelKind,
+    pub sdf: &'a SdfScene,
+}
+
+fn wrong_arg(kernel_param: usize, want: &str) -> ! {
+    panic!("adasph: argument {kernel_param} is not a {want} column (the runtime bound a wrong type)")
+}
+
+/// Particles per rayon task: large enough to amortise scheduling, small enough to balance.
+const CHUNK: usize = 256;
+/// Fixed reduction block: results do not depend on the thread count or scheduling.
+const REDUCE_BLOCK: usize = 4096;
+
+macro_rules! arg_getter {
+    ($fn:ident, $variant:ident, $ret:ty, $want:literal) => {
+        #[inline]
+        pub fn $fn(&self, k: usize) -> $ret {
+            match &self.args[k] {
+                CpuArg::$variant(v) => v,
+                _ => wrong_arg(k, $want),
+            }
+        }
+    };
+}
+macro_rules! value_getter {
+    ($fn:ident, $variant:ident, $ret:ty, $want:literal) => {
+        #[inline]
+        pub fn $fn(&self, k: usize) -> $ret {
+            match &self.args[k] {
+                CpuArg::$variant(v) => *v,
+                _ => wrong_arg(k, $want),
+            }
+        }
+    };
+}
+
+impl<'a, S: Scalar, const D: usize> CpuLaunch<'a, S, D> {
+    arg_getter!(real, Real, &[S], "Real");
+    arg_getter!(vec, Vec, &[SVec<S, D>], "Vec");
+    arg_getter!(u32s, U32, &[u32], "u32");
+    arg_getter!(i32s, I32, &[i32], "i32");
+    arg_getter!(real_out, RealOut, &OutCol<'a, S>, "Real output");
+    arg_getter!(vec_out, VecOut, &OutCol<'a, SVec<S, D>>, "Vec output");
+    arg_getter!(u32_out, U32Out, &OutCol<'a, u32>, "u32 output");
+    arg_getter!(i32_out, I32Out, &OutCol<'a, i32>, "i32 output");
+    arg_getter!(u32_scatter, U32Scatter, &ScatterU32<'a>, "u32 scatter");
+    arg_getter!(i32_scatter, I32Scatter, &ScatterI32<'a>, "i32 scatter");
+    value_getter!(param_real, ParamReal, S, "Real parameter");
+    value_getter!(param_vec, ParamVec, SVec<S, D>, "Vec parameter");
+    value_getter!(param_u32, ParamU32, u32, "u32 parameter");
+    value_getter!(param_i32, ParamI32, i32, "i32 parameter");
+
+    #[inline]
+    pub fn neighbor_list(&self, k: usize) -> NeighborCsr<'a> {
+        self.neighbors[k]
+    }
+
+    /// Run `body(i)` for every particle; `body` returns the values of the kernel's outputs,
+    /// which are stored at `i` in `outs`.
+    pub fn for_each_out<O: OutSet>(&self, outs: O, body: impl Fn(u32) -> O::Values + Sync + Send) {
+        let n = self.n;
+        let outs = &outs;
+        (0..n.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
+            let end = ((c + 1) * CHUNK).min(n);
+            for i in c * CHUNK..end {
+                let i = i as u32;
+                outs.store(i, body(i));
+            }
+        });
+    }
+
+    /// A reduction over all particles with a fixed, schedule-independent order.
+    pub fn reduce<T: Copy + Send + Sync>(
+        &self,
+        identity: T,
+        op: impl Fn(T, T) -> T + Sync + Send,
+        value: impl Fn(u32) -> T + Sync + Send,
+    ) -> T {
+        let n = self.n;
+        let blocks: Vec<T> = (0..n.div_ceil(REDUCE_BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let end = ((b + 1) * REDUCE_BLOCK).min(n);
+                (b * REDUCE_BLOCK..end).fold(identity, |acc, i| op(acc, value(i as u32)))
+            })
+            .collect();
+        blocks.into_iter().fold(identity, &op)
+    }
+}
+
+/// A tuple of output columns written together, one value each per particle.
+pub trait OutSet: Sync {
+    type Values;
+    fn store(&self, i: u32, v: Self::Values);
+}
+
+impl OutSet for () {
+    type Values = ();
+    #[inline(always)]
+    fn store(&self, _i: u32, _v: ()) {}
+}
+
+macro_rules! out_set_tuple {
+    ($($t:ident $idx:tt),+) => {
+        impl<'a, $($t: Send + Sync),+> OutSet for ($(&OutCol<'a, $t>,)+) {
+            type Values = ($($t,)+);
+            #[inline(always)]
+            fn store(&self, i: u32, v: Self::Values) {
+                $( self.$idx.set(i, v.$idx); )+
+            }
+        }
+    };
+}
+out_set_tuple!(A 0);
+out_set_tuple!(A 0, B 1);
+out_set_tuple!(A 0, B 1, C 2);
+out_set_tuple!(A 0, B 1, C 2, E 3);
+out_set_tuple!(A 0, B 1, C 2, E 3, F 4);
+out_set_tuple!(A 0, B 1, C 2, E 3, F 4, G 5);
+out_set_tuple!(A 0, B 1, C 2, E 3, F 4, G 5, H 6);
+out_set_tuple!(A 0, B 1, C 2, E 3, F 4, G 5, H 6, J 7);

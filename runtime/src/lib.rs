@@ -1,0 +1,26 @@
+//! adasph-runtime: what kernels, backends and solvers share.
+//!
+//! - [`kernel_meta`]: the facts `#[kernel]` emits about a kernel's data flow;
+//! - [`cpu_launch`]: the interface of generated CPU code;
+//! - [`backend`]: the `Backend` trait that CPU and GPU implement;
+//! - [`wgsl_module`]: assembly of a kernel's complete WGSL module;
+//! - [`sph_kernel`], [`sdf`]: SPH kernel functions and boundary distance functions;
+//! - [`scalar`], [`svec`]: the scalar and vector types of generated CPU code.
+
+pub mod backend;
+pub mod cpu_launch;
+pub mod kernel_meta;
+pub mod scalar;
+pub mod sdf;
+pub mod sph_kernel;
+pub mod svec;
+pub mod wgsl_module;
+
+pub use adasph_macros::{func, kernel};
+pub use backend::*;
+pub use cpu_launch::{CpuKernelFn, CpuLaunch, Reduced};
+pub use kernel_meta::*;
+pub use scalar::{Scalar, ScalarKind};
+pub use sdf::{SdfPrimitive, SdfScene};
+pub use sph_kernel::{CubicSpline, SphKernelFn, SphKernelKind, WendlandC4};
+pub use svec::SVec;
