@@ -9,7 +9,10 @@
 
 pub mod backend;
 pub mod cpu_launch;
+pub mod fields;
 pub mod kernel_meta;
+pub mod launch_builder;
+pub mod particle_set;
 pub mod scalar;
 pub mod sdf;
 pub mod sph_kernel;
