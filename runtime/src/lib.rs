@@ -7,8 +7,11 @@
 //! - [`sph_kernel`], [`sdf`]: SPH kernel functions and boundary distance functions;
 //! - [`scalar`], [`svec`]: the scalar and vector types of generated CPU code.
 
+extern crate self as adasph_runtime;
+
 pub mod backend;
 pub mod cpu_launch;
+pub mod dsl;
 pub mod fields;
 pub mod kernel_meta;
 pub mod launch_builder;
@@ -22,7 +25,10 @@ pub mod wgsl_module;
 pub use adasph_macros::{func, kernel};
 pub use backend::*;
 pub use cpu_launch::{CpuKernelFn, CpuLaunch, Reduced};
+pub use fields::{FieldError, FieldPlan, MemoryReport};
 pub use kernel_meta::*;
+pub use launch_builder::{BindError, KernelLaunch};
+pub use particle_set::{ParticleSet, RuntimeError};
 pub use scalar::{Scalar, ScalarKind};
 pub use sdf::{SdfPrimitive, SdfScene};
 pub use sph_kernel::{CubicSpline, SphKernelFn, SphKernelKind, WendlandC4};

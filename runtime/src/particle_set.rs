@@ -1,0 +1,262 @@
+//! A named set of particles whose fields (SoA columns) live in a backend.
+
+use crate::backend::{Backend, BackendError, BufferId, HostData, ParamValue};
+use crate::fields::{FieldError, FieldPlan};
+use crate::kernel_meta::ElemType;
+use crate::launch_builder::BindError;
+use std::collections::BTreeMap;
+
+/// Errors of the runtime's host side: planning, allocation, transfers and launches.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum RuntimeError {
+    #[error(transparent)]
+    Backend(#[from] BackendError),
+    #[error(transparent)]
+    Field(#[from] FieldError),
+    #[error(transparent)]
+    Bind(#[from] BindError),
+    #[error("particle set `{set}` has no field `{field}`")]
+    NoSuchField { set: String, field: String },
+    #[error(
+        "particle set `{set}`: field `{field}` holds {}, {} data was given",
+        have.dsl_name(),
+        given.dsl_name()
+    )]
+    FieldType {
+        set: String,
+        field: String,
+        have: ElemType,
+        given: ElemType,
+    },
+    #[error(
+        "particle set `{set}`: field `{field}` has {want} particles, data for {have} was given"
+    )]
+    FieldLength {
+        set: String,
+        field: String,
+        have: usize,
+        want: usize,
+    },
+    #[error(
+        "particle set `{set}`: a `Vec` field in {dim}-D needs a multiple of {dim} values, {values} were given for `{field}`"
+    )]
+    RaggedVec {
+        set: String,
+        field: String,
+        values: usize,
+        dim: u32,
+    },
+    #[error(
+        "particle set `{set}`: the permutation {buffer:?} must be a u32 buffer of at least {want} elements"
+    )]
+    BadPermutation {
+        set: String,
+        buffer: BufferId,
+        want: usize,
+    },
+}
+
+/// A named set of `len` particles: exactly the fields of its [`FieldPlan`], one buffer each.
+#[derive(Debug)]
+pub struct ParticleSet {
+    name: String,
+    len: usize,
+    fields: BTreeMap<String, (ElemType, BufferId)>,
+    /// One scratch column per element type for [`ParticleSet::gather_all`], allocated on
+    /// first use and reused.
+    scratch: Vec<(ElemType, BufferId)>,
+}
+
+impl ParticleSet {
+    /// Allocate every field of `plan` (and nothing else) for `len` particles, zero-filled.
+    /// On an error the buffers allocated so far are freed again.
+    pub fn allocate(
+        backend: &mut dyn Backend,
+        plan: &FieldPlan,
+        len: usize,
+    ) -> Result<Self, RuntimeError> {
+        let mut set = ParticleSet {
+            name: plan.set_name().to_string(),
+            len,
+            fields: BTreeMap::new(),
+            scratch: Vec::new(),
+        };
+        for (name, ty) in plan.fields() {
+            let id = match backend.alloc(ty, len) {
+                Ok(id) => id,
+                Err(e) => {
+                    set.free(backend);
+                    return Err(e.into());
+                }
+            };
+            set.fields.insert(name.to_string(), (ty, id));
+            if let Err(e) = backend.fill(id, zero(ty)) {
+                set.free(backend);
+                return Err(e.into());
+            }
+        }
+        Ok(set)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn buffer(&self, name: &str) -> Option<BufferId> {
+        self.fields.get(name).map(|(_, id)| *id)
+    }
+
+    pub fn field_type(&self, name: &str) -> Option<ElemType> {
+        self.fields.get(name).map(|(ty, _)| *ty)
+    }
+
+    /// Field names, sorted.
+    pub fn field_names(&self) -> impl Iterator<Item = &str> {
+        self.fields.keys().map(String::as_str)
+    }
+
+    /// `(name, type, buffer)` of every field, sorted by name.
+    pub fn fields(&self) -> impl Iterator<Item = (&str, ElemType, BufferId)> {
+        self.fields
+            .iter()
+            .map(|(n, (ty, id))| (n.as_str(), *ty, *id))
+    }
+
+    fn entry(&self, name: &str) -> Result<(ElemType, BufferId), RuntimeError> {
+        self.fields
+            .get(name)
+            .copied()
+            .ok_or_else(|| RuntimeError::NoSuchField {
+                set: self.name.clone(),
+                field: name.to_string(),
+            })
+    }
+
+    /// Replace the whole column `name` (type and particle count must match).
+    pub fn upload(
+        &self,
+        backend: &mut dyn Backend,
+        name: &str,
+        data: &HostData,
+    ) -> Result<(), RuntimeError> {
+        let (ty, id) = self.entry(name)?;
+        if data.elem_type() != ty {
+            return Err(RuntimeError::FieldType {
+                set: self.name.clone(),
+                field: name.to_string(),
+                have: ty,
+                given: data.elem_type(),
+            });
+        }
+        let dim = backend.dim();
+        if let HostData::Vec(v) = data
+            && v.len() % dim as usize != 0
+        {
+            return Err(RuntimeError::RaggedVec {
+                set: self.name.clone(),
+                field: name.to_string(),
+                values: v.len(),
+                dim,
+            });
+        }
+        if data.len(dim) != self.len {
+            return Err(RuntimeError::FieldLength {
+                set: self.name.clone(),
+                field: name.to_string(),
+                have: data.len(dim),
+                want: self.len,
+            });
+        }
+        backend.upload(id, data)?;
+        Ok(())
+    }
+
+    pub fn download(
+        &self,
+        backend: &mut dyn Backend,
+        name: &str,
+    ) -> Result<HostData, RuntimeError> {
+        let (_, id) = self.entry(name)?;
+        Ok(backend.download(id)?)
+    }
+
+    /// Set every particle's value of `name` to `value`.
+    pub fn fill(
+        &self,
+        backend: &mut dyn Backend,
+        name: &str,
+        value: ParamValue,
+    ) -> Result<(), RuntimeError> {
+        let (ty, id) = self.entry(name)?;
+        if value.elem_type() != ty {
+            return Err(RuntimeError::FieldType {
+                set: self.name.clone(),
+                field: name.to_string(),
+                have: ty,
+                given: value.elem_type(),
+            });
+        }
+        backend.fill(id, value)?;
+        Ok(())
+    }
+
+    /// Reorder every field by `perm` (a `u32` buffer of at least `len` elements):
+    /// `field[k] = old_field[perm[k]]`. Each field is gathered into a scratch column of its
+    /// element type, whose buffer then becomes the field's, the field's old buffer becoming
+    /// the scratch: one extra column per element type, allocated once and reused.
+    pub fn gather_all(
+        &mut self,
+        backend: &mut dyn Backend,
+        perm: BufferId,
+    ) -> Result<(), RuntimeError> {
+        if backend.buffer_type(perm)? != ElemType::U32 || backend.buffer_len(perm)? < self.len {
+            return Err(RuntimeError::BadPermutation {
+                set: self.name.clone(),
+                buffer: perm,
+                want: self.len,
+            });
+        }
+        for (ty, id) in self.fields.values_mut() {
+            let slot = match self.scratch.iter().position(|(t, _)| t == ty) {
+                Some(k) => k,
+                None => {
+                    let s = backend.alloc(*ty, self.len)?;
+                    self.scratch.push((*ty, s));
+                    self.scratch.len() - 1
+                }
+            };
+            let dst = self.scratch[slot].1;
+            backend.gather(*id, perm, dst, self.len)?;
+            self.scratch[slot].1 = *id;
+            *id = dst;
+        }
+        Ok(())
+    }
+
+    /// Free every field and scratch buffer.
+    pub fn free(self, backend: &mut dyn Backend) {
+        for (_, id) in self.fields.values() {
+            backend.free(*id);
+        }
+        for (_, id) in &self.scratch {
+            backend.free(*id);
+        }
+    }
+}
+
+fn zero(ty: ElemType) -> ParamValue {
+    match ty {
+        ElemType::Real => ParamValue::Real(0.0),
+        ElemType::Vec => ParamValue::Vec([0.0; 3]),
+        ElemType::U32 => ParamValue::U32(0),
+        ElemType::I32 => ParamValue::I32(0),
+    }
+}

@@ -139,3 +139,18 @@ impl<S: Scalar, const D: usize> Neg for SVec<S, D> {
 pub fn scale<S: Scalar, const D: usize>(s: S, v: SVec<S, D>) -> SVec<S, D> {
     v * s
 }
+
+impl<const D: usize> Mul<SVec<f32, D>> for f32 {
+    type Output = SVec<f32, D>;
+    #[inline(always)]
+    fn mul(self, v: SVec<f32, D>) -> SVec<f32, D> {
+        v * self
+    }
+}
+impl<const D: usize> Mul<SVec<f64, D>> for f64 {
+    type Output = SVec<f64, D>;
+    #[inline(always)]
+    fn mul(self, v: SVec<f64, D>) -> SVec<f64, D> {
+        v * self
+    }
+}

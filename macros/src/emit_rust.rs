@@ -1,0 +1,506 @@
+//! IR -> the CPU implementation: a generic Rust function over the scalar `__S`, the
+//! dimension `__D` and the SPH kernel function `__K`, run by `CpuLaunch::for_each_out`.
+
+use crate::ir::*;
+use proc_macro2::{Literal, Span, TokenStream};
+use quote::{format_ident, quote, quote_spanned};
+
+pub struct RustEmitter<'a> {
+    pub rt: &'a TokenStream,
+    pub params: &'a [Param],
+    pub locals: &'a [LocalInfo],
+}
+
+fn out_ident(p: &Param) -> syn::Ident {
+    format_ident!("__out_{}", p.name)
+}
+fn col_ident(p: &Param) -> syn::Ident {
+    format_ident!("__col_{}", p.name)
+}
+
+impl RustEmitter<'_> {
+    pub fn ty(&self, t: Ty) -> Option<TokenStream> {
+        let rt = self.rt;
+        Some(match t {
+            Ty::Real => quote!(__S),
+            Ty::Vec => quote!(#rt::SVec<__S, __D>),
+            Ty::U32 => quote!(u32),
+            Ty::I32 => quote!(i32),
+            Ty::Bool => quote!(bool),
+            Ty::FlexInt | Ty::Unknown => return None,
+        })
+    }
+
+    fn zero(&self, t: Ty) -> TokenStream {
+        let rt = self.rt;
+        match t {
+            Ty::Real => quote!(<__S as #rt::Scalar>::ZERO),
+            Ty::Vec => quote!(#rt::SVec::<__S, __D>::zero()),
+            Ty::U32 => quote!(0u32),
+            Ty::I32 => quote!(0i32),
+            _ => quote!(0),
+        }
+    }
+
+    pub fn stmts(&self, stmts: &[Stmt]) -> TokenStream {
+        let items = stmts.iter().map(|s| self.stmt(s));
+        quote!(#(#items)*)
+    }
+
+    fn local(&self, id: LocalId) -> syn::Ident {
+        self.locals[id].name.clone()
+    }
+
+    fn stmt(&self, s: &Stmt) -> TokenStream {
+        let rt = self.rt;
+        match s {
+            Stmt::Let { local, init } => {
+                let info = &self.locals[*local];
+                let name = self.local(*local);
+                let m = info.mutable.then(|| quote!(mut));
+                let e = self.expr(init);
+                match self.ty(info.ty) {
+                    Some(t) => quote_spanned!(init.span=> let #m #name: #t = #e;),
+                    None => quote_spanned!(init.span=> let #m #name = #e;),
+                }
+            }
+            Stmt::Assign { place, op, value, span } => {
+                let v = self.expr(value);
+                match place {
+                    Place::Scatter(k, idx) => {
+                        let name = &self.params[*k].name;
+                        let i = self.expr(idx);
+                        quote_spanned!(*span=> #name.store(#i, #v);)
+                    }
+                    Place::Local(_) | Place::Field(_) => {
+                        let (target, ty) = match place {
+                            Place::Local(id) => {
+                                let n = self.local(*id);
+                                (quote!(#n), self.locals[*id].ty)
+                            }
+                            Place::Field(k) => {
+                                let n = out_ident(&self.params[*k]);
+                                (quote!(#n), self.params[*k].ty)
+                            }
+                            Place::Scatter(..) => unreachable!("handled above"),
+                        };
+                        match op {
+                            None => quote_spanned!(*span=> #target = #v;),
+                            Some(op) => {
+                                let combined = self.binary(*op, target.clone(), ty, v, value.ty, *span);
+                                quote_spanned!(*span=> #target = #combined;)
+                            }
+                        }
+                    }
+                }
+            }
+            Stmt::If { cond, then, els } => {
+                let c = self.expr(cond);
+                let t = self.stmts(then);
+                match els {
+                    None => quote!(if #c { #t }),
+                    Some(e) => {
+                        let e = self.stmts(e);
+                        quote!(if #c { #t } else { #e })
+                    }
+                }
+            }
+            Stmt::ForNeighbors { var, set_index, body } => {
+                let name = self.local(*var);
+                let nb = format_ident!("__nb{}", set_index);
+                let b = self.stmts(body);
+                quote!(for #name in #nb.of(i) { #b })
+            }
+            Stmt::ForRange { var, start, end, body } => {
+                let name = self.local(*var);
+                let s = self.expr(start);
+                let e = self.expr(end);
+                let b = self.stmts(body);
+                let _ = rt;
+                quote!(for #name in (#s)..(#e) { #b })
+            }
+            Stmt::Break => quote!(break;),
+            Stmt::Continue => quote!(continue;),
+        }
+    }
+
+    fn binary(&self, op: BinOp, l: TokenStream, lt: Ty, r: TokenStream, rt_: Ty, span: Span) -> TokenStream {
+        let rt = self.rt;
+        let int = matches!(lt, Ty::U32 | Ty::I32) && (rt_.is_int() || matches!(op, BinOp::Shl | BinOp::Shr));
+        if int {
+            // WGSL integer semantics: wrapping arithmetic, x / 0 = x, x % 0 = 0, shifts mod 32.
+            let f = match op {
+                BinOp::Add => Some(quote!(wrapping_add)),
+                BinOp::Sub => Some(quote!(wrapping_sub)),
+                BinOp::Mul => Some(quote!(wrapping_mul)),
+                BinOp::Div => Some(quote!(dsl_div)),
+                BinOp::Rem => Some(quote!(dsl_rem)),
+                BinOp::Shl => Some(quote!(dsl_shl)),
+                BinOp::Shr => Some(quote!(dsl_shr)),
+                _ => None,
+            };
+            if let Some(f) = f {
+                return quote_spanned!(span=> #rt::dsl::DslInt::#f(#l, #r));
+            }
+        }
+        let o = match op {
+            BinOp::Add => quote!(+),
+            BinOp::Sub => quote!(-),
+            BinOp::Mul => quote!(*),
+            BinOp::Div => quote!(/),
+            BinOp::Rem => quote!(%),
+            BinOp::BitAnd => quote!(&),
+            BinOp::BitOr => quote!(|),
+            BinOp::BitXor => quote!(^),
+            BinOp::Shl => quote!(<<),
+            BinOp::Shr => quote!(>>),
+            BinOp::And => quote!(&&),
+            BinOp::Or => quote!(||),
+            BinOp::Eq => quote!(==),
+            BinOp::Ne => quote!(!=),
+            BinOp::Lt => quote!(<),
+            BinOp::Le => quote!(<=),
+            BinOp::Gt => quote!(>),
+            BinOp::Ge => quote!(>=),
+        };
+        quote_spanned!(span=> (#l #o #r))
+    }
+
+    pub fn expr(&self, e: &Expr) -> TokenStream {
+        let rt = self.rt;
+        let span = e.span;
+        match &e.kind {
+            ExprKind::LitFloat(v) => {
+                let lit = Literal::f64_suffixed(*v);
+                quote_spanned!(span=> <__S as #rt::Scalar>::from_f64(#lit))
+            }
+            ExprKind::LitInt(v) => match e.ty {
+                Ty::U32 => {
+                    let lit = Literal::u32_suffixed(*v as u32);
+                    quote_spanned!(span=> #lit)
+                }
+                Ty::I32 => {
+                    let lit = Literal::i64_unsuffixed(*v as i64);
+                    quote_spanned!(span=> (#lit as i32))
+                }
+                Ty::Real => {
+                    let lit = Literal::f64_suffixed(*v as f64);
+                    quote_spanned!(span=> <__S as #rt::Scalar>::from_f64(#lit))
+                }
+                _ => {
+                    let lit = Literal::u64_unsuffixed(*v);
+                    quote_spanned!(span=> #lit)
+                }
+            },
+            ExprKind::LitBool(b) => quote_spanned!(span=> #b),
+            ExprKind::Local(id) => {
+                let n = self.local(*id);
+                quote_spanned!(span=> #n)
+            }
+            ExprKind::I => quote_spanned!(span=> i),
+            ExprKind::ParamValue(k) => {
+                let n = &self.params[*k].name;
+                quote_spanned!(span=> #n)
+            }
+            ExprKind::Pi => quote_spanned!(span=> <__S as #rt::Scalar>::PI),
+            ExprKind::Dim => quote_spanned!(span=> (__D as u32)),
+            ExprKind::Index(k, idx) => {
+                let p = &self.params[*k];
+                match p.kind {
+                    Kind::Out | Kind::InOut => {
+                        let n = out_ident(p);
+                        quote_spanned!(span=> #n)
+                    }
+                    _ => {
+                        let n = &p.name;
+                        let i = self.expr(idx);
+                        quote_spanned!(span=> #n[(#i) as usize])
+                    }
+                }
+            }
+            ExprKind::Unary(op, inner) => {
+                let s = self.expr(inner);
+                match op {
+                    UnOp::Neg if inner.ty == Ty::I32 => quote_spanned!(span=> (#s).wrapping_neg()),
+                    UnOp::Neg => quote_spanned!(span=> (-(#s))),
+                    UnOp::Not => quote_spanned!(span=> (!(#s))),
+                }
+            }
+            ExprKind::Binary(op, l, r) => {
+                let a = self.expr(l);
+                let b = self.expr(r);
+                self.binary(*op, a, l.ty, b, r.ty, span)
+            }
+            ExprKind::Paren(inner) => {
+                let s = self.expr(inner);
+                quote_spanned!(span=> (#s))
+            }
+            ExprKind::Cast(inner, to) => self.cast(inner, *to, span),
+            ExprKind::Call(callee, args) => {
+                let a: Vec<TokenStream> = args.iter().map(|x| self.expr(x)).collect();
+                match callee {
+                    Callee::Func(path) => quote_spanned!(span=> #path::<__S, __D, __K>(#(#a),*)),
+                    Callee::Builtin(b) => self.builtin(*b, args, &a, span),
+                }
+            }
+        }
+    }
+
+    fn cast(&self, inner: &Expr, to: Ty, span: Span) -> TokenStream {
+        let rt = self.rt;
+        let s = self.expr(inner);
+        match to {
+            Ty::Real => quote_spanned!(span=> #rt::dsl::DslCast::dsl_to_real::<__S>(#s)),
+            Ty::U32 => quote_spanned!(span=> #rt::dsl::DslCast::dsl_to_u32(#s)),
+            Ty::I32 => quote_spanned!(span=> #rt::dsl::DslCast::dsl_to_i32(#s)),
+            _ => s,
+        }
+    }
+
+    fn builtin(&self, b: Builtin, args: &[Expr], a: &[TokenStream], span: Span) -> TokenStream {
+        let rt = self.rt;
+        let scalar = quote!(<__S as #rt::Scalar>);
+        let kern = quote!(<__K as #rt::SphKernelFn>);
+        match b {
+            Builtin::W => {
+                let (r, h) = (&a[0], &a[1]);
+                quote_spanned!(span=> #kern::w::<__S, __D>(#r, #h))
+            }
+            Builtin::GradW => {
+                let (r, h) = (&a[0], &a[1]);
+                quote_spanned!(span=> #kern::grad_w::<__S, __D>(#r, #h))
+            }
+            Builtin::DwDh => {
+                let (r, h) = (&a[0], &a[1]);
+                quote_spanned!(span=> #kern::dw_dh::<__S, __D>(#r, #h))
+            }
+            Builtin::Dot => {
+                let (x, y) = (&a[0], &a[1]);
+                quote_spanned!(span=> #rt::SVec::dot(#x, #y))
+            }
+            Builtin::Length => {
+                let x = &a[0];
+                quote_spanned!(span=> #rt::SVec::length(#x))
+            }
+            Builtin::LengthSquared => {
+                let x = &a[0];
+                quote_spanned!(span=> #rt::SVec::length_squared(#x))
+            }
+            Builtin::Normalize => {
+                let x = &a[0];
+                quote_spanned!(span=> #rt::SVec::normalize(#x))
+            }
+            Builtin::VecZero => quote_spanned!(span=> #rt::SVec::<__S, __D>::zero()),
+            Builtin::Sqrt => {
+                let x = &a[0];
+                quote_spanned!(span=> #scalar::sqrt(#x))
+            }
+            Builtin::Exp => {
+                let x = &a[0];
+                quote_spanned!(span=> #scalar::exp(#x))
+            }
+            Builtin::Floor => {
+                let x = &a[0];
+                quote_spanned!(span=> #scalar::floor(#x))
+            }
+            Builtin::Powf => {
+                let (x, y) = (&a[0], &a[1]);
+                quote_spanned!(span=> #scalar::powf(#x, #y))
+            }
+            Builtin::Abs => {
+                let x = &a[0];
+                quote_spanned!(span=> #rt::dsl::DslNum::dsl_abs(#x))
+            }
+            Builtin::Min => {
+                let (x, y) = (&a[0], &a[1]);
+                quote_spanned!(span=> #rt::dsl::DslNum::dsl_min(#x, #y))
+            }
+            Builtin::Max => {
+                let (x, y) = (&a[0], &a[1]);
+                quote_spanned!(span=> #rt::dsl::DslNum::dsl_max(#x, #y))
+            }
+            Builtin::Clamp => {
+                let (x, lo, hi) = (&a[0], &a[1], &a[2]);
+                quote_spanned!(span=> #rt::dsl::DslNum::dsl_clamp(#x, #lo, #hi))
+            }
+            Builtin::Select => {
+                let (c, x, y) = (&a[0], &a[1], &a[2]);
+                quote_spanned!(span=> (if #c { #x } else { #y }))
+            }
+            Builtin::Sdf => {
+                let p = &a[0];
+                quote_spanned!(span=> __sdf.distance::<__S, __D>(#p))
+            }
+            Builtin::SdfGrad => {
+                let p = &a[0];
+                quote_spanned!(span=> __sdf.gradient::<__S, __D>(#p))
+            }
+            Builtin::Component => {
+                let (v, k) = (&a[0], &a[1]);
+                quote_spanned!(span=> #rt::SVec::component(#v, #k))
+            }
+            Builtin::ParticleCount => quote_spanned!(span=> __n),
+            Builtin::ToReal => self.cast(&args[0], Ty::Real, span),
+            Builtin::ToU32 => self.cast(&args[0], Ty::U32, span),
+            Builtin::ToI32 => self.cast(&args[0], Ty::I32, span),
+        }
+    }
+}
+
+/// The generated CPU function pair of a kernel.
+pub fn kernel_cpu(k: &Kernel, rt: &TokenStream, cpu_name: &syn::Ident, body_name: &syn::Ident) -> syn::Result<TokenStream> {
+    let em = RustEmitter {
+        rt,
+        params: &k.params,
+        locals: &k.locals,
+    };
+    let mut bind = Vec::new();
+    let mut outs = Vec::new();
+    let mut out_init = Vec::new();
+    let mut out_vals = Vec::new();
+    for (idx, p) in k.params.iter().enumerate() {
+        let name = &p.name;
+        let getter = match (p.kind, p.ty) {
+            (Kind::Field | Kind::Array, Ty::Real) => quote!(real),
+            (Kind::Field | Kind::Array, Ty::Vec) => quote!(vec),
+            (Kind::Field | Kind::Array, Ty::U32) => quote!(u32s),
+            (Kind::Field | Kind::Array, _) => quote!(i32s),
+            (Kind::Out | Kind::InOut, Ty::Real) => quote!(real_out),
+            (Kind::Out | Kind::InOut, Ty::Vec) => quote!(vec_out),
+            (Kind::Out | Kind::InOut, Ty::U32) => quote!(u32_out),
+            (Kind::Out | Kind::InOut, _) => quote!(i32_out),
+            (Kind::Scatter, Ty::U32) => quote!(u32_scatter),
+            (Kind::Scatter, _) => quote!(i32_scatter),
+            (Kind::Param, Ty::Real) => quote!(param_real),
+            (Kind::Param, Ty::Vec) => quote!(param_vec),
+            (Kind::Param, Ty::U32) => quote!(param_u32),
+            (Kind::Param, _) => quote!(param_i32),
+        };
+        match p.kind {
+            Kind::Out | Kind::InOut => {
+                let col = col_ident(p);
+                let out = out_ident(p);
+                bind.push(quote!(let #col = __ctx.#getter(#idx);));
+                outs.push(quote!(#col));
+                let init = if p.kind == Kind::Out { em.zero(p.ty) } else { quote!(#col.get(i)) };
+                let t = em.ty(p.ty);
+                out_init.push(quote!(let mut #out: #t = #init;));
+                out_vals.push(quote!(#out));
+            }
+            _ => bind.push(quote!(let #name = __ctx.#getter(#idx);)),
+        }
+    }
+    if outs.len() > 8 {
+        return Err(syn::Error::new(k.name.span(), "a kernel can write at most 8 per-particle fields"));
+    }
+    for s in 0..k.neighbor_sets.len() {
+        let nb = format_ident!("__nb{}", s);
+        bind.push(quote!(let #nb = __ctx.neighbor_list(#s);));
+    }
+    let body = em.stmts(&k.body);
+    let run = match (&k.reduce, &k.tail) {
+        (Some((op, ty)), Some(tail)) => {
+            let t = em.expr(tail);
+            let (identity, combine) = reduce_parts(rt, *op, *ty);
+            let wrap = match ty {
+                Ty::Real => quote!(Real),
+                Ty::Vec => quote!(Vec),
+                Ty::U32 => quote!(U32),
+                _ => quote!(I32),
+            };
+            quote! {
+                let __r = __ctx.reduce(#identity, #combine, |i: u32| { #body #t });
+                #rt::Reduced::#wrap(__r)
+            }
+        }
+        _ => quote! {
+            __ctx.for_each_out((#(#outs,)*), |i: u32| {
+                #(#out_init)*
+                #body
+                (#(#out_vals,)*)
+            });
+            #rt::Reduced::None
+        },
+    };
+    Ok(quote! {
+        #[doc(hidden)]
+        #[allow(clippy::all, clippy::pedantic)]
+        fn #cpu_name<__S: #rt::Scalar, const __D: usize>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
+        where
+            __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
+        {
+            match __ctx.sph_kernel {
+                #rt::SphKernelKind::WendlandC4 => #body_name::<__S, __D, #rt::WendlandC4>(__ctx),
+                #rt::SphKernelKind::CubicSpline => #body_name::<__S, __D, #rt::CubicSpline>(__ctx),
+            }
+        }
+        #[doc(hidden)]
+        #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
+        #[inline(never)]
+        fn #body_name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
+        where
+            __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
+        {
+            #(#bind)*
+            let __sdf = __ctx.sdf;
+            let __n = __ctx.n as u32;
+            #run
+        }
+    })
+}
+
+fn reduce_parts(rt: &TokenStream, op: ReduceOp, ty: Ty) -> (TokenStream, TokenStream) {
+    match (op, ty) {
+        (ReduceOp::Sum, Ty::Real) => (quote!(<__S as #rt::Scalar>::ZERO), quote!(|a: __S, b: __S| a + b)),
+        (ReduceOp::Sum, Ty::Vec) => (
+            quote!(#rt::SVec::<__S, __D>::zero()),
+            quote!(|a: #rt::SVec<__S, __D>, b: #rt::SVec<__S, __D>| a + b),
+        ),
+        (ReduceOp::Sum, Ty::U32) => (quote!(0u32), quote!(|a: u32, b: u32| a.wrapping_add(b))),
+        (ReduceOp::Sum, _) => (quote!(0i32), quote!(|a: i32, b: i32| a.wrapping_add(b))),
+        (ReduceOp::Max, Ty::Real) => (
+            quote!(<__S as #rt::Scalar>::from_f64(f64::NEG_INFINITY)),
+            quote!(|a: __S, b: __S| <__S as #rt::Scalar>::max(a, b)),
+        ),
+        (ReduceOp::Max, Ty::U32) => (quote!(0u32), quote!(|a: u32, b: u32| a.max(b))),
+        (ReduceOp::Max, _) => (quote!(i32::MIN), quote!(|a: i32, b: i32| a.max(b))),
+        (ReduceOp::Min, Ty::Real) => (
+            quote!(<__S as #rt::Scalar>::from_f64(f64::INFINITY)),
+            quote!(|a: __S, b: __S| <__S as #rt::Scalar>::min(a, b)),
+        ),
+        (ReduceOp::Min, Ty::U32) => (quote!(u32::MAX), quote!(|a: u32, b: u32| a.min(b))),
+        (ReduceOp::Min, _) => (quote!(i32::MAX), quote!(|a: i32, b: i32| a.min(b))),
+    }
+}
+
+/// The generated CPU function of a `#[func]`.
+pub fn func_cpu(f: &Func, rt: &TokenStream) -> TokenStream {
+    let em = RustEmitter {
+        rt,
+        params: &[],
+        locals: &f.locals,
+    };
+    let args = f.args.iter().map(|id| {
+        let n = &f.locals[*id].name;
+        let t = em.ty(f.locals[*id].ty);
+        quote!(#n: #t)
+    });
+    let ret = em.ty(f.ret);
+    let body = em.stmts(&f.body);
+    let tail = em.expr(&f.tail);
+    let name = &f.name;
+    let vis = &f.vis;
+    let attrs = &f.attrs;
+    quote! {
+        #(#attrs)*
+        #[allow(unused_mut, unused_variables, unused_parens, unused_braces, clippy::all, clippy::pedantic)]
+        #[inline(always)]
+        #vis fn #name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn>(#(#args),*) -> #ret
+        where
+            __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
+        {
+            #body
+            #tail
+        }
+    }
+}

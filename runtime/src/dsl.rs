@@ -1,0 +1,150 @@
+//! Operations the generated CPU code calls, with the semantics WGSL gives them, so that
+//! both backends compute the same thing: integer arithmetic wraps, `x / 0 == x`,
+//! `x % 0 == 0`, shift counts are taken mod 32, float-to-integer conversion saturates.
+
+use crate::scalar::Scalar;
+
+/// `abs`, `min`, `max`, `clamp` on every numeric DSL type.
+pub trait DslNum: Copy {
+    fn dsl_abs(self) -> Self;
+    fn dsl_min(self, o: Self) -> Self;
+    fn dsl_max(self, o: Self) -> Self;
+    /// `min(max(self, lo), hi)`, WGSL's definition (never panics, unlike `Ord::clamp`).
+    fn dsl_clamp(self, lo: Self, hi: Self) -> Self {
+        self.dsl_max(lo).dsl_min(hi)
+    }
+}
+
+impl DslNum for f32 {
+    fn dsl_abs(self) -> Self {
+        self.abs()
+    }
+    fn dsl_min(self, o: Self) -> Self {
+        self.min(o)
+    }
+    fn dsl_max(self, o: Self) -> Self {
+        self.max(o)
+    }
+}
+impl DslNum for f64 {
+    fn dsl_abs(self) -> Self {
+        self.abs()
+    }
+    fn dsl_min(self, o: Self) -> Self {
+        self.min(o)
+    }
+    fn dsl_max(self, o: Self) -> Self {
+        self.max(o)
+    }
+}
+impl DslNum for u32 {
+    fn dsl_abs(self) -> Self {
+        self
+    }
+    fn dsl_min(self, o: Self) -> Self {
+        self.min(o)
+    }
+    fn dsl_max(self, o: Self) -> Self {
+        self.max(o)
+    }
+}
+impl DslNum for i32 {
+    fn dsl_abs(self) -> Self {
+        self.wrapping_abs()
+    }
+    fn dsl_min(self, o: Self) -> Self {
+        self.min(o)
+    }
+    fn dsl_max(self, o: Self) -> Self {
+        self.max(o)
+    }
+}
+
+/// Integer division, remainder and shifts with WGSL semantics.
+pub trait DslInt: Copy {
+    fn dsl_div(self, o: Self) -> Self;
+    fn dsl_rem(self, o: Self) -> Self;
+    fn dsl_shl(self, s: u32) -> Self;
+    fn dsl_shr(self, s: u32) -> Self;
+}
+
+impl DslInt for u32 {
+    fn dsl_div(self, o: Self) -> Self {
+        if o == 0 { self } else { self / o }
+    }
+    fn dsl_rem(self, o: Self) -> Self {
+        if o == 0 { 0 } else { self % o }
+    }
+    fn dsl_shl(self, s: u32) -> Self {
+        self.wrapping_shl(s)
+    }
+    fn dsl_shr(self, s: u32) -> Self {
+        self.wrapping_shr(s)
+    }
+}
+impl DslInt for i32 {
+    fn dsl_div(self, o: Self) -> Self {
+        if o == 0 { self } else { self.wrapping_div(o) }
+    }
+    fn dsl_rem(self, o: Self) -> Self {
+        if o == 0 { 0 } else { self.wrapping_rem(o) }
+    }
+    fn dsl_shl(self, s: u32) -> Self {
+        self.wrapping_shl(s)
+    }
+    fn dsl_shr(self, s: u32) -> Self {
+        self.wrapping_shr(s)
+    }
+}
+
+/// Conversions between the DSL's numeric types (`as`, `to_real`, `to_u32`, `to_i32`).
+pub trait DslCast: Copy {
+    fn dsl_to_real<S: Scalar>(self) -> S;
+    fn dsl_to_u32(self) -> u32;
+    fn dsl_to_i32(self) -> i32;
+}
+
+impl DslCast for f32 {
+    fn dsl_to_real<S: Scalar>(self) -> S {
+        S::from_f64(self as f64)
+    }
+    fn dsl_to_u32(self) -> u32 {
+        self as u32
+    }
+    fn dsl_to_i32(self) -> i32 {
+        self as i32
+    }
+}
+impl DslCast for f64 {
+    fn dsl_to_real<S: Scalar>(self) -> S {
+        S::from_f64(self)
+    }
+    fn dsl_to_u32(self) -> u32 {
+        self as u32
+    }
+    fn dsl_to_i32(self) -> i32 {
+        self as i32
+    }
+}
+impl DslCast for u32 {
+    fn dsl_to_real<S: Scalar>(self) -> S {
+        S::from_u32(self)
+    }
+    fn dsl_to_u32(self) -> u32 {
+        self
+    }
+    fn dsl_to_i32(self) -> i32 {
+        self as i32
+    }
+}
+impl DslCast for i32 {
+    fn dsl_to_real<S: Scalar>(self) -> S {
+        S::from_i32(self)
+    }
+    fn dsl_to_u32(self) -> u32 {
+        self as u32
+    }
+    fn dsl_to_i32(self) -> i32 {
+        self
+    }
+}
