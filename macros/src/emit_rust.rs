@@ -130,9 +130,9 @@ impl RustEmitter<'_> {
         if int {
             // WGSL integer semantics: wrapping arithmetic, x / 0 = x, x % 0 = 0, shifts mod 32.
             let f = match op {
-                BinOp::Add => Some(quote!(wrapping_add)),
-                BinOp::Sub => Some(quote!(wrapping_sub)),
-                BinOp::Mul => Some(quote!(wrapping_mul)),
+                BinOp::Add => Some(quote!(dsl_add)),
+                BinOp::Sub => Some(quote!(dsl_sub)),
+                BinOp::Mul => Some(quote!(dsl_mul)),
                 BinOp::Div => Some(quote!(dsl_div)),
                 BinOp::Rem => Some(quote!(dsl_rem)),
                 BinOp::Shl => Some(quote!(dsl_shl)),

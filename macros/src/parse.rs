@@ -334,16 +334,17 @@ impl Body {
                 }
             }
             Some(op) => {
+                if target.is_known() && value.ty == Ty::FlexInt {
+                    let want = if matches!(op, BinOp::Mul | BinOp::Div) && target == Ty::Vec { Ty::Real } else { target };
+                    let want = if matches!(op, BinOp::Shl | BinOp::Shr) { Ty::U32 } else { want };
+                    self.coerce(value, want)?;
+                }
                 let result = binary_type(op, target, value.ty, span)?;
                 if target.is_known() && result.is_known() && result != target {
                     return err(
                         span,
                         format!("`{}=` would change the type from `{}` to `{}`", op.symbol(), target.name(), result.name()),
                     );
-                }
-                if target.is_known() && value.ty == Ty::FlexInt {
-                    let want = if matches!(op, BinOp::Mul | BinOp::Div) && target == Ty::Vec { Ty::Real } else { target };
-                    self.coerce(value, want)?;
                 }
                 Ok(if target.is_known() { target } else { result })
             }

@@ -62,6 +62,9 @@ impl DslNum for i32 {
 
 /// Integer division, remainder and shifts with WGSL semantics.
 pub trait DslInt: Copy {
+    fn dsl_add(self, o: Self) -> Self;
+    fn dsl_sub(self, o: Self) -> Self;
+    fn dsl_mul(self, o: Self) -> Self;
     fn dsl_div(self, o: Self) -> Self;
     fn dsl_rem(self, o: Self) -> Self;
     fn dsl_shl(self, s: u32) -> Self;
@@ -69,6 +72,15 @@ pub trait DslInt: Copy {
 }
 
 impl DslInt for u32 {
+    fn dsl_add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    fn dsl_sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    fn dsl_mul(self, o: Self) -> Self {
+        self.wrapping_mul(o)
+    }
     fn dsl_div(self, o: Self) -> Self {
         if o == 0 { self } else { self / o }
     }
@@ -83,6 +95,15 @@ impl DslInt for u32 {
     }
 }
 impl DslInt for i32 {
+    fn dsl_add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    fn dsl_sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    fn dsl_mul(self, o: Self) -> Self {
+        self.wrapping_mul(o)
+    }
     fn dsl_div(self, o: Self) -> Self {
         if o == 0 { self } else { self.wrapping_div(o) }
     }

@@ -14,7 +14,9 @@ pub enum ScalarKind {
 
 /// A floating-point scalar usable in generated kernels.
 pub trait Scalar:
-    Copy
+    crate::dsl::DslNum
+    + crate::dsl::DslCast
+    + Copy
     + Send
     + Sync
     + Debug

@@ -1,0 +1,283 @@
+//! The CPU backend: columns in host memory, kernels run by the rayon loops that `#[kernel]`
+//! generates, in `f32` or in `f64` (the accuracy reference), for 2-D or 3-D scenes.
+//!
+//! Threads come from rayon's global pool (its size follows `RAYON_NUM_THREADS`).
+
+mod column;
+mod launch;
+mod scan;
+mod sort;
+
+use adasph_runtime::{
+    Backend, BackendError, BackendSelector, BufferId, ElemType, HostData, Launch, ParamValue, ReduceValue, Scalar,
+    ScalarKind, SdfScene, SphKernelKind,
+};
+use column::{Column, gather_slice};
+use rayon::prelude::*;
+use std::collections::{HashMap, HashSet};
+
+/// The CPU backend for scalar `S` (`f32` or `f64`) and dimension `D` (2 or 3).
+pub struct CpuBackend<S: Scalar, const D: usize> {
+    columns: HashMap<BufferId, Column<S, D>>,
+    next_id: u32,
+    sph_kernel: SphKernelKind,
+    sdf: SdfScene,
+    /// (kernel address, SPH kernel function) pairs launched so far.
+    pipelines: HashSet<(usize, SphKernelKind)>,
+    /// The radix sort's buffers, kept between sorts.
+    sort_scratch: sort::SortScratch,
+}
+
+impl<S: Scalar, const D: usize> Default for CpuBackend<S, D> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<S: Scalar, const D: usize> CpuBackend<S, D> {
+    pub fn new() -> Self {
+        CpuBackend {
+            columns: HashMap::new(),
+            next_id: 0,
+            sph_kernel: SphKernelKind::default(),
+            sdf: SdfScene::default(),
+            pipelines: HashSet::new(),
+            sort_scratch: sort::SortScratch::default(),
+        }
+    }
+
+    fn column(&self, id: BufferId) -> Result<&Column<S, D>, BackendError> {
+        self.columns.get(&id).ok_or(BackendError::UnknownBuffer(id))
+    }
+
+    fn column_mut(&mut self, id: BufferId) -> Result<&mut Column<S, D>, BackendError> {
+        self.columns.get_mut(&id).ok_or(BackendError::UnknownBuffer(id))
+    }
+
+    /// Check that `id` is a `u32` buffer of at least `n` elements.
+    fn check_u32(&self, id: BufferId, n: usize) -> Result<(), BackendError> {
+        let col = self.column(id)?;
+        if col.elem_type() != ElemType::U32 {
+            return Err(BackendError::TypeMismatch {
+                buffer: id,
+                have: col.elem_type(),
+                want: ElemType::U32,
+            });
+        }
+        check_len(id, col.len(), n)
+    }
+
+    fn scalar_name() -> &'static str {
+        match S::KIND {
+            ScalarKind::F32 => "f32",
+            ScalarKind::F64 => "f64",
+        }
+    }
+}
+
+fn check_len(id: BufferId, have: usize, want: usize) -> Result<(), BackendError> {
+    if have < want {
+        return Err(BackendError::LengthMismatch { buffer: id, have, want });
+    }
+    Ok(())
+}
+
+impl<S: Scalar, const D: usize> Backend for CpuBackend<S, D> {
+    fn selector(&self) -> BackendSelector {
+        match S::KIND {
+            ScalarKind::F32 => BackendSelector::Cpu,
+            ScalarKind::F64 => BackendSelector::CpuF64,
+        }
+    }
+
+    fn dim(&self) -> u32 {
+        D as u32
+    }
+
+    fn device_name(&self) -> String {
+        format!(
+            "CPU (rayon, {} threads, {})",
+            rayon::current_num_threads(),
+            Self::scalar_name()
+        )
+    }
+
+    fn set_sph_kernel(&mut self, kind: SphKernelKind) {
+        self.sph_kernel = kind;
+    }
+
+    fn sph_kernel(&self) -> SphKernelKind {
+        self.sph_kernel
+    }
+
+    fn set_sdf(&mut self, scene: &SdfScene) -> Result<(), BackendError> {
+        self.sdf = scene.clone();
+        Ok(())
+    }
+
+    fn alloc(&mut self, ty: ElemType, len: usize) -> Result<BufferId, BackendError> {
+        let id = BufferId(self.next_id);
+        self.next_id = self
+            .next_id
+            .checked_add(1)
+            .ok_or_else(|| BackendError::Unsupported("more than 2^32 buffer allocations".into()))?;
+        self.columns.insert(id, Column::zeroed(ty, len));
+        Ok(id)
+    }
+
+    fn free(&mut self, id: BufferId) {
+        self.columns.remove(&id);
+    }
+
+    fn buffer_len(&self, id: BufferId) -> Result<usize, BackendError> {
+        Ok(self.column(id)?.len())
+    }
+
+    fn buffer_type(&self, id: BufferId) -> Result<ElemType, BackendError> {
+        Ok(self.column(id)?.elem_type())
+    }
+
+    fn upload(&mut self, id: BufferId, data: &HostData) -> Result<(), BackendError> {
+        self.column_mut(id)?.assign_host(id, data)
+    }
+
+    fn download(&mut self, id: BufferId) -> Result<HostData, BackendError> {
+        Ok(self.column(id)?.to_host())
+    }
+
+    fn fill(&mut self, id: BufferId, value: ParamValue) -> Result<(), BackendError> {
+        self.column_mut(id)?.fill(id, value)
+    }
+
+    fn gather(&mut self, src: BufferId, perm: BufferId, dst: BufferId, n: usize) -> Result<(), BackendError> {
+        // Validate everything before writing anything.
+        let src_col = self.column(src)?;
+        let dst_col = self.column(dst)?;
+        if src_col.elem_type() != dst_col.elem_type() {
+            return Err(BackendError::TypeMismatch {
+                buffer: dst,
+                have: dst_col.elem_type(),
+                want: src_col.elem_type(),
+            });
+        }
+        check_len(dst, dst_col.len(), n)?;
+        self.check_u32(perm, n)?;
+        if src == dst || perm == dst {
+            // As on the GPU: a gather needs a separate destination.
+            return Err(BackendError::Unsupported(format!(
+                "gather into {dst:?}, which is also its {} (gather needs a separate destination)",
+                if src == dst { "source" } else { "permutation" }
+            )));
+        }
+        let src_len = src_col.len();
+        let Column::U32(perm_col) = self.column(perm)? else {
+            return Err(BackendError::UnknownBuffer(perm));
+        };
+        if let Some(bad) = perm_col[..n]
+            .par_iter()
+            .copied()
+            .max()
+            .filter(|&p| p as usize >= src_len)
+        {
+            return Err(BackendError::LengthMismatch {
+                buffer: src,
+                have: src_len,
+                want: bad as usize + 1,
+            });
+        }
+        // The destination leaves the map while it is written.
+        let mut out = self.columns.remove(&dst).ok_or(BackendError::UnknownBuffer(dst))?;
+        let result = match (self.columns.get(&src), self.columns.get(&perm), &mut out) {
+            (Some(Column::Real(s)), Some(Column::U32(p)), Column::Real(d)) => {
+                gather_slice(s, &p[..n], &mut d[..n]);
+                Ok(())
+            }
+            (Some(Column::Vec(s)), Some(Column::U32(p)), Column::Vec(d)) => {
+                gather_slice(s, &p[..n], &mut d[..n]);
+                Ok(())
+            }
+            (Some(Column::U32(s)), Some(Column::U32(p)), Column::U32(d)) => {
+                gather_slice(s, &p[..n], &mut d[..n]);
+                Ok(())
+            }
+            (Some(Column::I32(s)), Some(Column::U32(p)), Column::I32(d)) => {
+                gather_slice(s, &p[..n], &mut d[..n]);
+                Ok(())
+            }
+            // Checked above; kept as an error rather than a panic.
+            _ => Err(BackendError::Unsupported(format!(
+                "gather {src:?} -> {dst:?}: inconsistent buffers"
+            ))),
+        };
+        self.columns.insert(dst, out);
+        result
+    }
+
+    fn launch(&mut self, launch: &Launch<'_>) -> Result<ReduceValue, BackendError> {
+        self.run_launch(launch)
+    }
+
+    fn sort_by_key(&mut self, keys: BufferId, perm: BufferId, n: usize, key_bits: u32) -> Result<(), BackendError> {
+        if n > u32::MAX as usize {
+            return Err(BackendError::Unsupported(format!(
+                "sort_by_key: {n} keys (at most 2^32 - 1)"
+            )));
+        }
+        self.check_u32(keys, n)?;
+        self.check_u32(perm, n)?;
+        if keys == perm {
+            return Err(BackendError::Unsupported(format!(
+                "sort_by_key with keys and permutation in the same buffer {keys:?}"
+            )));
+        }
+        let mut perm_col = self.columns.remove(&perm).ok_or(BackendError::UnknownBuffer(perm))?;
+        let result = match (self.columns.get_mut(&keys), &mut perm_col) {
+            (Some(Column::U32(k)), Column::U32(p)) => {
+                sort::sort_by_key(&mut k[..n], &mut p[..n], key_bits, &mut self.sort_scratch);
+                Ok(())
+            }
+            _ => Err(BackendError::Unsupported("sort_by_key: inconsistent buffers".into())),
+        };
+        self.columns.insert(perm, perm_col);
+        result
+    }
+
+    fn exclusive_scan(&mut self, input: BufferId, output: BufferId, n: usize) -> Result<u32, BackendError> {
+        self.check_u32(input, n)?;
+        self.check_u32(output, n)?;
+        if input == output {
+            let Some(Column::U32(data)) = self.columns.get_mut(&output) else {
+                return Err(BackendError::UnknownBuffer(output));
+            };
+            let total = scan::exclusive_scan_in_place(&mut data[..n]);
+            if let Some(last) = data.get_mut(n) {
+                *last = total;
+            }
+            return Ok(total);
+        }
+        let mut out = self
+            .columns
+            .remove(&output)
+            .ok_or(BackendError::UnknownBuffer(output))?;
+        let result = match (self.columns.get(&input), &mut out) {
+            (Some(Column::U32(i)), Column::U32(o)) => {
+                let total = scan::exclusive_scan(&i[..n], &mut o[..n]);
+                if let Some(last) = o.get_mut(n) {
+                    *last = total;
+                }
+                Ok(total)
+            }
+            _ => Err(BackendError::Unsupported("exclusive_scan: inconsistent buffers".into())),
+        };
+        self.columns.insert(output, out);
+        result
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.columns.values().map(Column::bytes).sum()
+    }
+
+    fn pipelines_built(&self) -> usize {
+        self.pipelines.len()
+    }
+}

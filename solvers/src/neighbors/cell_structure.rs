@@ -1,0 +1,239 @@
+//! The compact cell structure of one particle set (Winchenbach & Kolb 2019): particles
+//! sorted by the Morton key of their cell, the list of occupied cells each pointing at its
+//! particle range, and a compact hash table from a cell's key to its occupied-cell entry.
+//! Memory is proportional to the particles, not to the domain's volume.
+
+use super::grid::{CellGrid, cell_keys};
+use adasph_runtime::{Backend, BufferId, ElemType, KernelLaunch, ParamValue, ParticleSet, RuntimeError, func, kernel};
+
+/// Marks an empty hash bucket.
+pub const EMPTY_BUCKET: u32 = u32::MAX;
+
+/// Fibonacci hashing of a cell key into `2^(32 - shift)` buckets.
+#[func]
+pub fn cell_hash(key: u32, shift: u32) -> u32 {
+    (key * 2654435761u32) >> shift
+}
+
+/// 1 where a run of equal sorted keys starts.
+#[kernel]
+pub fn mark_runs(key: Array<u32>, run_start: Out<u32>) {
+    let mut start = 1u32;
+    if i > 0 {
+        if key[i - 1] == key[i] {
+            start = 0;
+        }
+    }
+    run_start[i] = start;
+}
+
+/// Occupied cell c covers the sorted particles `cell_begin[c] .. cell_begin[c + 1]`.
+#[kernel]
+pub fn write_cells(
+    key: Array<u32>,
+    run_start: Array<u32>,
+    run_rank: Array<u32>,
+    cell_begin: Scatter<u32>,
+    cell_key: Scatter<u32>,
+) {
+    if run_start[i] == 1 {
+        cell_begin[run_rank[i]] = i;
+        cell_key[run_rank[i]] = key[i];
+    }
+    if i + 1 == particle_count() {
+        cell_begin[run_rank[i] + run_start[i]] = i + 1;
+    }
+}
+
+/// The hash of every occupied cell.
+#[kernel]
+pub fn hash_cells(cell_key: Array<u32>, shift: Param<u32>, hash: Out<u32>) {
+    hash[i] = cell_hash(cell_key[i], shift);
+}
+
+/// Bucket b holds the hash-sorted cells `bucket_begin[b] ..` while their hash equals b.
+#[kernel]
+pub fn write_buckets(hash: Array<u32>, bucket_begin: Scatter<u32>) {
+    let mut start = true;
+    if i > 0 {
+        if hash[i - 1] == hash[i] {
+            start = false;
+        }
+    }
+    if start {
+        bucket_begin[hash[i]] = i;
+    }
+}
+
+/// A grow-only device buffer.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    pub id: Option<BufferId>,
+    pub len: usize,
+}
+
+impl Scratch {
+    /// The buffer, reallocated when it holds fewer than `len` elements (at least 1).
+    pub fn ensure(&mut self, backend: &mut dyn Backend, ty: ElemType, len: usize) -> Result<BufferId, RuntimeError> {
+        let len = len.max(1);
+        match self.id {
+            Some(id) if self.len >= len => Ok(id),
+            _ => {
+                if let Some(old) = self.id.take() {
+                    backend.free(old);
+                }
+                let cap = len + len / 4;
+                let id = backend.alloc(ty, cap)?;
+                self.id = Some(id);
+                self.len = cap;
+                Ok(id)
+            }
+        }
+    }
+
+    pub fn get(&self) -> BufferId {
+        self.id.expect("the cell structure was built")
+    }
+
+    pub fn release(&mut self, backend: &mut dyn Backend) {
+        if let Some(id) = self.id.take() {
+            backend.free(id);
+        }
+        self.len = 0;
+    }
+}
+
+/// The cell structure of a particle set, rebuilt by [`CellStructure::build`].
+#[derive(Debug, Default)]
+pub struct CellStructure {
+    grid: Option<CellGrid>,
+    particles: usize,
+    cells: usize,
+    table_size: usize,
+    hash_shift: u32,
+    keys: Scratch,
+    perm: Scratch,
+    run_start: Scratch,
+    run_rank: Scratch,
+    pub(crate) cell_begin: Scratch,
+    pub(crate) cell_key: Scratch,
+    cell_hash: Scratch,
+    pub(crate) cell_by_hash: Scratch,
+    pub(crate) bucket_begin: Scratch,
+}
+
+impl CellStructure {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Sort `set` by cell (every field is reordered) and build its cells and hash table.
+    /// The set must have the Vec field `x`.
+    pub fn build(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet, grid: CellGrid) -> Result<(), RuntimeError> {
+        let n = set.len();
+        self.grid = Some(grid);
+        self.particles = n;
+        let keys = self.keys.ensure(backend, ElemType::U32, n)?;
+        let perm = self.perm.ensure(backend, ElemType::U32, n)?;
+        let run_start = self.run_start.ensure(backend, ElemType::U32, n + 1)?;
+        let run_rank = self.run_rank.ensure(backend, ElemType::U32, n + 1)?;
+        if n == 0 {
+            self.cells = 0;
+            self.table_size = 2;
+            self.hash_shift = 31;
+            let begin = self.cell_begin.ensure(backend, ElemType::U32, 1)?;
+            backend.fill(begin, ParamValue::U32(0))?;
+            self.cell_key.ensure(backend, ElemType::U32, 1)?;
+            self.cell_by_hash.ensure(backend, ElemType::U32, 1)?;
+            self.cell_hash.ensure(backend, ElemType::U32, 1)?;
+            let buckets = self.bucket_begin.ensure(backend, ElemType::U32, 2)?;
+            backend.fill(buckets, ParamValue::U32(EMPTY_BUCKET))?;
+            return Ok(());
+        }
+        KernelLaunch::new(&cell_keys, set)
+            .vec("origin", grid.origin)
+            .real("cell_size", grid.cell_size)
+            .vec("grid_max", grid.grid_max)
+            .buffer("key", keys)
+            .run(backend)?;
+        backend.sort_by_key(keys, perm, n, grid.key_bits())?;
+        set.gather_all(backend, perm)?;
+
+        KernelLaunch::new(&mark_runs, set)
+            .buffer("key", keys)
+            .buffer("run_start", run_start)
+            .run(backend)?;
+        let cells = backend.exclusive_scan(run_start, run_rank, n)? as usize;
+        self.cells = cells;
+        let cell_begin = self.cell_begin.ensure(backend, ElemType::U32, cells + 1)?;
+        let cell_key = self.cell_key.ensure(backend, ElemType::U32, cells)?;
+        KernelLaunch::new(&write_cells, set)
+            .buffer("key", keys)
+            .buffer("run_start", run_start)
+            .buffer("run_rank", run_rank)
+            .buffer("cell_begin", cell_begin)
+            .buffer("cell_key", cell_key)
+            .run(backend)?;
+
+        // A table of at least twice the occupied cells keeps the expected chain short.
+        let table_size = (2 * cells).next_power_of_two().max(2);
+        let table_bits = table_size.trailing_zeros();
+        self.table_size = table_size;
+        self.hash_shift = 32 - table_bits;
+        let hash = self.cell_hash.ensure(backend, ElemType::U32, cells)?;
+        let by_hash = self.cell_by_hash.ensure(backend, ElemType::U32, cells)?;
+        let buckets = self.bucket_begin.ensure(backend, ElemType::U32, table_size)?;
+        KernelLaunch::new(&hash_cells, set)
+            .count(cells)
+            .buffer("cell_key", cell_key)
+            .u32("shift", self.hash_shift)
+            .buffer("hash", hash)
+            .run(backend)?;
+        backend.sort_by_key(hash, by_hash, cells, table_bits)?;
+        backend.fill(buckets, ParamValue::U32(EMPTY_BUCKET))?;
+        KernelLaunch::new(&write_buckets, set)
+            .count(cells)
+            .buffer("hash", hash)
+            .buffer("bucket_begin", buckets)
+            .run(backend)?;
+        Ok(())
+    }
+
+    pub fn grid(&self) -> Option<CellGrid> {
+        self.grid
+    }
+    /// Occupied cells.
+    pub fn cells(&self) -> usize {
+        self.cells
+    }
+    pub fn particles(&self) -> usize {
+        self.particles
+    }
+    /// Buckets of the hash table (a power of two).
+    pub fn table_size(&self) -> usize {
+        self.table_size
+    }
+    pub fn hash_shift(&self) -> u32 {
+        self.hash_shift
+    }
+    pub(crate) fn cell_hash_sorted(&self) -> BufferId {
+        self.cell_hash.get()
+    }
+
+    /// Free every buffer.
+    pub fn release(&mut self, backend: &mut dyn Backend) {
+        for s in [
+            &mut self.keys,
+            &mut self.perm,
+            &mut self.run_start,
+            &mut self.run_rank,
+            &mut self.cell_begin,
+            &mut self.cell_key,
+            &mut self.cell_hash,
+            &mut self.cell_by_hash,
+            &mut self.bucket_begin,
+        ] {
+            s.release(backend);
+        }
+    }
+}

@@ -1,0 +1,101 @@
+//! Neighbour search on every backend, written as DSL kernels plus the backend's sort and
+//! scan: a Morton-sorted compact cell structure with a hash table (Winchenbach & Kolb 2019)
+//! and compressed neighbour lists for a support radius per particle, h_ij = (h_i + h_j) / 2.
+
+pub mod cell_structure;
+pub mod grid;
+pub mod neighbor_list;
+
+pub use cell_structure::CellStructure;
+pub use grid::{CellGrid, GridError};
+pub use neighbor_list::NeighborList;
+
+use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NeighborError {
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+/// Figures of the last build.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NeighborStats {
+    pub particles: usize,
+    pub occupied_cells: usize,
+    pub hash_table_size: usize,
+    pub pairs: usize,
+    pub cell_size: f64,
+}
+
+/// A set's own neighbour search over a fixed domain: sorts the set by cell every update.
+#[derive(Debug)]
+pub struct NeighborSearch {
+    dim: u32,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    cells: CellStructure,
+    list: NeighborList,
+}
+
+impl NeighborSearch {
+    /// Every kernel the neighbour search launches.
+    pub const KERNELS: &'static [&'static KernelMeta] = &[
+        &grid::max_support,
+        &grid::cell_keys,
+        &cell_structure::mark_runs,
+        &cell_structure::write_cells,
+        &cell_structure::hash_cells,
+        &cell_structure::write_buckets,
+        &neighbor_list::neighbor_pass,
+    ];
+
+    /// A search over the domain `[lo, hi]` (particles outside it are clamped into the
+    /// boundary cells: their neighbour sets stay exact).
+    pub fn new(dim: u32, lo: [f64; 3], hi: [f64; 3]) -> Self {
+        NeighborSearch {
+            dim,
+            lo,
+            hi,
+            cells: CellStructure::new(),
+            list: NeighborList::new(),
+        }
+    }
+
+    /// Sort `set` by cell (all its fields are reordered) and build its neighbour list.
+    /// The set has the fields `x` (Vec) and `h` (Real).
+    pub fn update(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet) -> Result<NeighborBuffers, NeighborError> {
+        if set.is_empty() {
+            return Ok(self.list.build(backend, set, set, &CellStructure::new())?);
+        }
+        let h_max = KernelLaunch::new(&grid::max_support, set)
+            .run(backend)?
+            .as_real()
+            .unwrap_or(f64::NAN);
+        let grid = CellGrid::new(self.dim, self.lo, self.hi, h_max)?;
+        self.cells.build(backend, set, grid)?;
+        Ok(self.list.build(backend, set, set, &self.cells)?)
+    }
+
+    pub fn cells(&self) -> &CellStructure {
+        &self.cells
+    }
+
+    pub fn stats(&self) -> NeighborStats {
+        NeighborStats {
+            particles: self.list.particles(),
+            occupied_cells: self.cells.cells(),
+            hash_table_size: self.cells.table_size(),
+            pairs: self.list.pairs(),
+            cell_size: self.cells.grid().map_or(0.0, |g| g.cell_size),
+        }
+    }
+
+    /// Free the device buffers of the search.
+    pub fn release(&mut self, backend: &mut dyn Backend) {
+        self.cells.release(backend);
+        self.list.release(backend);
+    }
+}

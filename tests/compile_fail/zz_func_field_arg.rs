@@ -1,0 +1,8 @@
+use adasph_runtime::func;
+
+#[func]
+pub fn f(a: Field<Real>) -> Real {
+    1.0
+}
+
+fn main() {}
