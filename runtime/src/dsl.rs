@@ -82,10 +82,10 @@ impl DslInt for u32 {
         self.wrapping_mul(o)
     }
     fn dsl_div(self, o: Self) -> Self {
-        if o == 0 { self } else { self / o }
+        self.checked_div(o).unwrap_or(self)
     }
     fn dsl_rem(self, o: Self) -> Self {
-        if o == 0 { 0 } else { self % o }
+        self.checked_rem(o).unwrap_or(0)
     }
     fn dsl_shl(self, s: u32) -> Self {
         self.wrapping_shl(s)

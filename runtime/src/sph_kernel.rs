@@ -111,7 +111,7 @@ impl Shape for CubicSpline {
     fn shape_s<S: Scalar>(q: S, d: S) -> S {
         if q < S::from_f64(0.5) {
             let three_d = S::from_f64(3.0) * d;
-            S::from_f64(0.5) * d + q * q * ((-three_d - S::from_f64(6.0)) + q * (three_d + S::from_f64(8.9)))
+            S::from_f64(0.5) * d + q * q * ((-three_d - S::from_f64(6.0)) + q * (three_d + S::from_f64(9.0)))
         } else {
             let t = S::ONE - q;
             t * t * (d * t - S::from_f64(3.0) * q)

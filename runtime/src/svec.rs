@@ -98,7 +98,7 @@ impl<S: Scalar, const D: usize> Mul<S> for SVec<S, D> {
     fn mul(self, s: S) -> Self {
         let mut out = self.0;
         for o in out.iter_mut() {
-            *o = *o * s;
+            *o *= s;
         }
         SVec(out)
     }
@@ -115,7 +115,7 @@ impl<S: Scalar, const D: usize> Div<S> for SVec<S, D> {
     fn div(self, s: S) -> Self {
         let mut out = self.0;
         for o in out.iter_mut() {
-            *o = *o / s;
+            *o /= s;
         }
         SVec(out)
     }

@@ -132,8 +132,10 @@ impl Gpu {
     }
 
     /// Compile `src` and build its pipeline: binding 0 a uniform block, binding `1 + k` a
-    /// storage buffer, read-only where `read_only[k]`. Errors carry wgpu's message.
-    pub fn build_pipe(&self, label: &str, src: &str, read_only: &[bool]) -> Result<Pipe, String> {
+    /// storage buffer, read-only where `read_only[k]`. `zero_init`: whether wgpu zeroes
+    /// workgroup memory first (the internal kernels initialise theirs). Errors carry wgpu's
+    /// message.
+    pub fn build_pipe(&self, label: &str, src: &str, read_only: &[bool], zero_init: bool) -> Result<Pipe, String> {
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let internal = self.device.push_error_scope(wgpu::ErrorFilter::Internal);
         let mut entries = vec![wgpu::BindGroupLayoutEntry {
@@ -176,7 +178,10 @@ impl Gpu {
             layout: Some(&pipeline_layout),
             module: &module,
             entry_point: Some("main"),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                zero_initialize_workgroup_memory: zero_init,
+                ..Default::default()
+            },
             cache: None,
         });
         let internal_err = pollster::block_on(internal.pop());

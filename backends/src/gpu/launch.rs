@@ -73,7 +73,7 @@ impl GpuBackend {
         let read_only: Vec<bool> = slots[1..].iter().map(|s| s.read_only).collect();
         let src = wgsl_module::assemble(meta, self.dim, self.sph);
         let label = format!("adasph kernel {}", meta.name);
-        let pipe = self.gpu.build_pipe(&label, &src, &read_only).map_err(|e| BackendError::BadLaunch {
+        let pipe = self.gpu.build_pipe(&label, &src, &read_only, true).map_err(|e| BackendError::BadLaunch {
             kernel: meta.name,
             message: format!("the device rejected the kernel's WGSL ({}-D, {:?}): {e}", self.dim, self.sph),
         })?;

@@ -16,8 +16,8 @@
 mod context;
 mod launch;
 mod primitives;
-mod shaders;
 mod probe_tmp;
+mod shaders;
 
 use adasph_runtime::wgsl_module::{BindingSlot, UniformLayout};
 use adasph_runtime::{
@@ -59,8 +59,8 @@ enum Internal {
     Fill,
     Gather,
     Iota,
-    ScanBlock,
-    ScanAdd,
+    ScanReduce,
+    ScanDown,
     SortHist,
     SortScatter,
     Reduce(ReduceOp, ElemType),
@@ -189,11 +189,11 @@ impl GpuBackend {
             return Ok(p.clone());
         }
         let (label, src, read_only): (&str, String, &[bool]) = match kind {
-            Internal::Fill => ("adasph fill", shaders::FILL.to_string(), &[false]),
-            Internal::Gather => ("adasph gather", shaders::GATHER.to_string(), &[true, true, false]),
-            Internal::Iota => ("adasph iota", shaders::IOTA.to_string(), &[false]),
-            Internal::ScanBlock => ("adasph scan_block", shaders::scan_block(), &[true, false, false]),
-            Internal::ScanAdd => ("adasph scan_add", shaders::scan_add(), &[true, false]),
+            Internal::Fill => ("adasph fill", shaders::fill(), &[false]),
+            Internal::Gather => ("adasph gather", shaders::gather(), &[true, true, false]),
+            Internal::Iota => ("adasph iota", shaders::iota(), &[false]),
+            Internal::ScanReduce => ("adasph scan_reduce", shaders::scan_reduce(), &[true, false]),
+            Internal::ScanDown => ("adasph scan_down", shaders::scan_down(), &[true, true, false, false]),
             Internal::SortHist => ("adasph sort_hist", shaders::sort_hist(), &[true, false]),
             Internal::SortScatter => (
                 "adasph sort_scatter",
@@ -209,7 +209,7 @@ impl GpuBackend {
         };
         let pipe = self
             .gpu
-            .build_pipe(label, &src, read_only)
+            .build_pipe(label, &src, read_only, false)
             .map_err(|e| BackendError::Device(format!("internal shader `{label}`: {e}")))?;
         self.internal.insert(kind, pipe.clone());
         Ok(pipe)

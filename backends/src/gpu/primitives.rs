@@ -15,8 +15,7 @@
 //!   passes repeated until one value is left, which is read back.
 
 use super::shaders::{
-    ELEMENTWISE_THREADS, REDUCE_BLOCK, SCAN_ADD_THREADS, SCAN_BLOCK, SORT_BLOCK, SORT_DIGIT_BITS, SORT_RADIX,
-    identity_bits,
+    ELEMENTWISE_BLOCK, REDUCE_BLOCK, SCAN_BLOCK, SORT_BLOCK, SORT_DIGIT_BITS, SORT_RADIX, identity_bits,
 };
 use super::{GpuBackend, GpuBuf, Internal, elem_bytes, elem_words, to_u32, words};
 use adasph_runtime::{BackendError, BufferId, ElemType, ParamValue, ReduceOp};
@@ -46,7 +45,7 @@ impl GpuBackend {
         }
         let pipe = self.internal(Internal::Fill)?;
         let u = words(&[n_words, stride, 0, 0, pattern[0], pattern[1], pattern[2], pattern[3]]);
-        self.gpu.dispatch(&pipe, &u, &[&b.buf], n_words.div_ceil(ELEMENTWISE_THREADS))
+        self.gpu.dispatch(&pipe, &u, &[&b.buf], n_words.div_ceil(ELEMENTWISE_BLOCK))
     }
 
     pub(super) fn gather_impl(&mut self, src: BufferId, perm: BufferId, dst: BufferId, n: usize) -> Result<(), BackendError> {
@@ -68,30 +67,41 @@ impl GpuBackend {
         let pipe = self.internal(Internal::Gather)?;
         let u = words(&[n, stride, src_len, 0]);
         self.gpu
-            .dispatch(&pipe, &u, &[&s.buf, &p.buf, &d.buf], n.div_ceil(ELEMENTWISE_THREADS))
+            .dispatch(&pipe, &u, &[&s.buf, &p.buf, &d.buf], n.div_ceil(ELEMENTWISE_BLOCK))
     }
 
     fn iota(&mut self, buf: &wgpu::Buffer, n: u32) -> Result<(), BackendError> {
         let pipe = self.internal(Internal::Iota)?;
         self.gpu
-            .dispatch(&pipe, &words(&[n, 0, 0, 0]), &[buf], n.div_ceil(ELEMENTWISE_THREADS))
+            .dispatch(&pipe, &words(&[n, 0, 0, 0]), &[buf], n.div_ceil(ELEMENTWISE_BLOCK))
     }
 
     /// Record an exclusive scan of `src[0..n]` into `dst[0..n]` (`n > 0`, distinct buffers)
-    /// with scratch level `level` onwards. Returns the buffer that holds the total at index 0.
-    pub(super) fn encode_scan(&mut self, src: &wgpu::Buffer, dst: &wgpu::Buffer, n: u32, level: usize) -> Result<wgpu::Buffer, BackendError> {
+    /// with scratch level `level` onwards (reduce-then-scan: block totals, their scan one
+    /// level up, then each block scanned from its offset). Returns the buffer that holds the
+    /// total at index 0.
+    pub(super) fn encode_scan(
+        &mut self,
+        src: &wgpu::Buffer,
+        dst: &wgpu::Buffer,
+        n: u32,
+        level: usize,
+    ) -> Result<wgpu::Buffer, BackendError> {
         let blocks = n.div_ceil(SCAN_BLOCK);
         if self.scratch.scan_levels.len() <= level {
             self.scratch.scan_levels.resize_with(level + 1, Default::default);
         }
         let bytes = u64::from(blocks) * 4;
         let sums = Self::scratch(&self.gpu, &mut self.scratch.scan_levels[level].0, bytes, "adasph scan sums")?;
-        let pipe = self.internal(Internal::ScanBlock)?;
-        self.gpu
-            .dispatch(&pipe, &words(&[n, blocks, 0, 0]), &[src, dst, &sums], blocks)?;
+        let down = self.internal(Internal::ScanDown)?;
         if blocks == 1 {
+            self.gpu
+                .dispatch(&down, &words(&[n, 1, 0, 0]), &[src, src, dst, &sums], 1)?;
             return Ok(sums);
         }
+        let reduce = self.internal(Internal::ScanReduce)?;
+        self.gpu
+            .dispatch(&reduce, &words(&[n, blocks, 0, 0]), &[src, &sums], blocks)?;
         let scanned = Self::scratch(
             &self.gpu,
             &mut self.scratch.scan_levels[level].1,
@@ -99,10 +109,8 @@ impl GpuBackend {
             "adasph scan sums scanned",
         )?;
         let total = self.encode_scan(&sums, &scanned, blocks, level + 1)?;
-        let add = self.internal(Internal::ScanAdd)?;
-        let rest = n - SCAN_BLOCK; // block 0 adds nothing
         self.gpu
-            .dispatch(&add, &words(&[n, 0, 0, 0]), &[&scanned, dst], rest.div_ceil(SCAN_ADD_THREADS))?;
+            .dispatch(&down, &words(&[n, blocks, 1, 0]), &[src, &scanned, dst, &sums], blocks)?;
         Ok(total)
     }
 

@@ -21,20 +21,28 @@ fn probe_kernels() {
     let Ok(mut b) = GpuBackend::new(3) else { return };
     let n = 1_000_000u32;
     let keys = b.alloc(ElemType::U32, n as usize).unwrap();
-    b.upload(keys, &HostData::U32((0..n).map(|x| x.wrapping_mul(2654435761)).collect())).unwrap();
+    b.upload(keys, &HostData::U32((0..n).map(|x| x.wrapping_mul(2654435761) >> 2).collect())).unwrap();
     let kb = b.buf(keys).unwrap().buf.clone();
-    let blocks = n.div_ceil(SORT_BLOCK);
-    let hist = b.gpu.storage_buffer("h", (blocks * 16 * 4) as u64).unwrap();
-    let offs = b.gpu.storage_buffer("o", (blocks * 16 * 4) as u64).unwrap();
     let kt = b.gpu.storage_buffer("kt", (n * 4) as u64).unwrap();
     let pt = b.gpu.storage_buffer("pt", (n * 4) as u64).unwrap();
-    let hp = b.internal(Internal::SortHist).unwrap();
-    let sp = b.internal(Internal::SortScatter).unwrap();
-    let fp = b.internal(Internal::Fill).unwrap();
-    let u = words(&[n, 0, 15, blocks, 1, 0, 0, 0]);
-    time(&mut b, "fill 1M", 3, |b| b.gpu.dispatch(&fp, &words(&[n, 1, 0, 0, 1, 1, 1, 1]), &[&kt], n.div_ceil(64)).unwrap());
-    time(&mut b, "hist", 3, |b| b.gpu.dispatch(&hp, &u, &[&kb, &hist], blocks).unwrap());
-    time(&mut b, "scan hist", 3, |b| { b.encode_scan(&hist, &offs, blocks * 16, 0).unwrap(); });
-    time(&mut b, "scatter", 3, |b| b.gpu.dispatch(&sp, &u, &[&kb, &kb, &offs, &kt, &pt], blocks).unwrap());
-    time(&mut b, "scan 1M", 3, |b| { b.encode_scan(&kb, &kt, n, 0).unwrap(); });
+    let pt2 = b.gpu.storage_buffer("pt2", (n * 4) as u64).unwrap();
+    let noks = std::fs::read_to_string("/tmp/scatter_noks.wgsl").unwrap();
+    for round in 0..2 {
+    for (name, src) in [("ks", SORT_SCATTER_SRC), ("noks", noks.as_str())] {
+        let (bits, k) = (4u32, 16u32);
+        let radix = 1 << bits;
+        let hp = b.gpu.build_pipe("h", &geometry_with(SORT_HIST_SRC, k, radix), &[true, false], false).unwrap();
+        let sp = b.gpu.build_pipe("s", &geometry_with(src, k, radix), &[true, true, true, false, false], false).unwrap();
+        let block = 64 * k;
+        let blocks = n.div_ceil(block);
+        let hist = b.gpu.storage_buffer("h", (blocks * radix * 4) as u64).unwrap();
+        let offs = b.gpu.storage_buffer("o", (blocks * radix * 4) as u64).unwrap();
+        let u = words(&[n, 0, radix - 1, blocks, 1, 0, 0, 0]);
+        let u2 = words(&[n, 0, radix - 1, blocks, 0, 0, 0, 0]);
+        time(&mut b, &format!("{round} {name}: hist"), 6, |b| b.gpu.dispatch(&hp, &u, &[&kb, &hist], blocks).unwrap());
+        b.encode_scan(&hist, &offs, blocks * radix, 0).unwrap();
+        time(&mut b, &format!("{round} {name}: scatter first"), 6, |b| b.gpu.dispatch(&sp, &u, &[&kb, &pt2, &offs, &kt, &pt], blocks).unwrap());
+        time(&mut b, &format!("{round} {name}: scatter"), 6, |b| b.gpu.dispatch(&sp, &u2, &[&kb, &pt2, &offs, &kt, &pt], blocks).unwrap());
+    }
+    }
 }

@@ -4,66 +4,92 @@
 
 use adasph_runtime::{ElemType, ReduceOp};
 
-/// Threads per workgroup of the block scan.
-pub const SCAN_THREADS: u32 = 256;
-/// Values per thread of the block scan.
-pub const SCAN_ITEMS: u32 = 4;
-/// Values per workgroup of the block scan.
-pub const SCAN_BLOCK: u32 = SCAN_THREADS * SCAN_ITEMS;
-/// Threads per workgroup of `scan_add`.
-pub const SCAN_ADD_THREADS: u32 = 256;
+// lavapipe (and CPU drivers generally) pay per invocation and per barrier, GPUs per memory
+// transaction: every kernel runs 64-thread workgroups that handle several elements per
+// thread, with at most three barriers (raking instead of Hillis-Steele scans).
 
-/// Threads per workgroup of the radix sort passes.
-pub const SORT_THREADS: u32 = 64;
+/// Threads per workgroup of every internal kernel.
+pub const THREADS: u32 = 64;
+/// Raking width of the workgroup scans and reductions (`THREADS / RAKE` values per raking thread).
+pub const RAKE: u32 = 8;
+
+/// Values per thread of the scan kernels.
+pub const SCAN_ITEMS: u32 = 16;
+/// Values per workgroup (block) of the scan.
+pub const SCAN_BLOCK: u32 = THREADS * SCAN_ITEMS;
+
 /// Keys per thread of the radix sort passes.
 pub const SORT_ITEMS: u32 = 16;
-/// Keys per workgroup (block) of the radix sort; the packed 16-bit counters need < 65536.
-pub const SORT_BLOCK: u32 = SORT_THREADS * SORT_ITEMS;
+/// Keys per workgroup (block) of the radix sort.
+pub const SORT_BLOCK: u32 = THREADS * SORT_ITEMS;
 /// Bits of the key sorted per pass.
 pub const SORT_DIGIT_BITS: u32 = 4;
 /// Digit values per pass.
 pub const SORT_RADIX: u32 = 1 << SORT_DIGIT_BITS;
 
-/// Threads per workgroup of a reduction pass.
-pub const REDUCE_THREADS: u32 = 256;
 /// Values per thread of a reduction pass.
-pub const REDUCE_ITEMS: u32 = 4;
+pub const REDUCE_ITEMS: u32 = 16;
 /// Values combined by one workgroup per reduction pass.
-pub const REDUCE_BLOCK: u32 = REDUCE_THREADS * REDUCE_ITEMS;
+pub const REDUCE_BLOCK: u32 = THREADS * REDUCE_ITEMS;
 
-/// Threads per workgroup of the element-wise kernels (fill, gather, iota).
-pub const ELEMENTWISE_THREADS: u32 = 64;
+/// Elements per thread of the element-wise kernels (fill, gather, iota).
+pub const ELEMENTWISE_ITEMS: u32 = 8;
+/// Elements per workgroup of the element-wise kernels.
+pub const ELEMENTWISE_BLOCK: u32 = THREADS * ELEMENTWISE_ITEMS;
 
-const _: () = assert!(SORT_BLOCK < 65536, "packed 16-bit digit counters overflow");
-const _: () = assert!(SORT_THREADS >= SORT_RADIX, "one thread per digit loads the offsets");
+const _: () = assert!(THREADS % RAKE == 0, "raking needs THREADS = RAKE * (THREADS / RAKE)");
+const _: () = assert!(THREADS >= SORT_RADIX, "one thread per digit scans the counters");
+const _: () = assert!(THREADS >= RAKE);
 
-pub const FILL: &str = include_str!("wgsl/fill.wgsl");
-pub const GATHER: &str = include_str!("wgsl/gather.wgsl");
-pub const IOTA: &str = include_str!("wgsl/iota.wgsl");
-const SCAN_BLOCK_SRC: &str = include_str!("wgsl/scan_block.wgsl");
-const SCAN_ADD_SRC: &str = include_str!("wgsl/scan_add.wgsl");
-const SORT_HIST_SRC: &str = include_str!("wgsl/sort_hist.wgsl");
-const SORT_SCATTER_SRC: &str = include_str!("wgsl/sort_scatter.wgsl");
+const FILL_SRC: &str = include_str!("wgsl/fill.wgsl");
+const GATHER_SRC: &str = include_str!("wgsl/gather.wgsl");
+const IOTA_SRC: &str = include_str!("wgsl/iota.wgsl");
+const SCAN_REDUCE_SRC: &str = include_str!("wgsl/scan_reduce.wgsl");
+const SCAN_DOWN_SRC: &str = include_str!("wgsl/scan_down.wgsl");
+pub(super) const SORT_HIST_SRC: &str = include_str!("wgsl/sort_hist.wgsl");
+pub(super) const SORT_SCATTER_SRC: &str = include_str!("wgsl/sort_scatter.wgsl");
 const REDUCE_SRC: &str = include_str!("wgsl/reduce.wgsl");
 
-fn geometry(src: &str, threads: u32, items: u32) -> String {
-    src.replace("{T}", &threads.to_string()).replace("{K}", &items.to_string())
+pub(super) fn geometry_with(src: &str, items: u32, radix: u32) -> String {
+    src.replace("{T}", &THREADS.to_string())
+        .replace("{K}", &items.to_string())
+        .replace("{G}", &RAKE.to_string())
+        .replace("{R}", &radix.to_string())
 }
 
-pub fn scan_block() -> String {
-    geometry(SCAN_BLOCK_SRC, SCAN_THREADS, SCAN_ITEMS)
+fn geometry(src: &str, items: u32) -> String {
+    src.replace("{T}", &THREADS.to_string())
+        .replace("{K}", &items.to_string())
+        .replace("{G}", &RAKE.to_string())
+        .replace("{R}", &SORT_RADIX.to_string())
 }
 
-pub fn scan_add() -> String {
-    SCAN_ADD_SRC.replace("{BLOCK}", &SCAN_BLOCK.to_string())
+pub fn fill() -> String {
+    geometry(FILL_SRC, ELEMENTWISE_ITEMS)
+}
+
+pub fn gather() -> String {
+    geometry(GATHER_SRC, ELEMENTWISE_ITEMS)
+}
+
+pub fn iota() -> String {
+    geometry(IOTA_SRC, ELEMENTWISE_ITEMS)
+}
+
+pub fn scan_reduce() -> String {
+    geometry(SCAN_REDUCE_SRC, SCAN_ITEMS)
+}
+
+pub fn scan_down() -> String {
+    geometry(SCAN_DOWN_SRC, SCAN_ITEMS)
 }
 
 pub fn sort_hist() -> String {
-    geometry(SORT_HIST_SRC, SORT_THREADS, SORT_ITEMS)
+    geometry(SORT_HIST_SRC, SORT_ITEMS)
 }
 
 pub fn sort_scatter() -> String {
-    geometry(SORT_SCATTER_SRC, SORT_THREADS, SORT_ITEMS)
+    geometry(SORT_SCATTER_SRC, SORT_ITEMS)
 }
 
 /// The reduction pass for `op` over elements of `ty` (a `Vec` is `vec{dim}<f32>`).
@@ -88,7 +114,7 @@ pub fn reduce(op: ReduceOp, ty: ElemType, dim: u32) -> Option<String> {
         (ReduceOp::Min, _) => "min(a, b)",
     };
     Some(
-        geometry(REDUCE_SRC, REDUCE_THREADS, REDUCE_ITEMS)
+        geometry(REDUCE_SRC, REDUCE_ITEMS)
             .replace("{ELEM}", &elem)
             .replace("{IDENT}", ident)
             .replace("{COMBINE}", combine),
@@ -122,11 +148,11 @@ mod tests {
 
     #[test]
     fn internal_shaders_validate() {
-        validate("fill", FILL);
-        validate("gather", GATHER);
-        validate("iota", IOTA);
-        validate("scan_block", &scan_block());
-        validate("scan_add", &scan_add());
+        validate("fill", &fill());
+        validate("gather", &gather());
+        validate("iota", &iota());
+        validate("scan_reduce", &scan_reduce());
+        validate("scan_down", &scan_down());
         validate("sort_hist", &sort_hist());
         validate("sort_scatter", &sort_scatter());
         for dim in [2, 3] {
@@ -143,13 +169,13 @@ mod tests {
 
     #[test]
     fn placeholders_are_replaced() {
-        for src in [scan_block(), scan_add(), sort_hist(), sort_scatter()] {
-            for p in ["{T}", "{K}", "{BLOCK}"] {
+        for src in [fill(), gather(), iota(), scan_reduce(), scan_down(), sort_hist(), sort_scatter()] {
+            for p in ["{T}", "{K}", "{G}", "{R}"] {
                 assert!(!src.contains(p), "placeholder {p} left in\n{src}");
             }
         }
         let r = reduce(ReduceOp::Max, ElemType::Real, 3).expect("max of Real exists");
-        for p in ["{T}", "{K}", "{ELEM}", "{IDENT}", "{COMBINE}"] {
+        for p in ["{T}", "{K}", "{G}", "{ELEM}", "{IDENT}", "{COMBINE}"] {
             assert!(!r.contains(p), "placeholder {p} left in\n{r}");
         }
     }

@@ -1,4 +1,6 @@
-// adasph GPU backend: data[i] = i for i < n.
+// adasph GPU backend: data[i] = i for i < n. A workgroup handles T * K elements.
+const T: u32 = {T}u;
+const K: u32 = {K}u;
 struct Params {
     n: u32,
     pad0: u32,
@@ -8,11 +10,13 @@ struct Params {
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;
 
-@compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
-    if (i >= params.n) {
-        return;
+@compute @workgroup_size(T)
+fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let start = (wid.x + wid.y * nwg.x) * (T * K);
+    for (var q = 0u; q < K; q = q + 1u) {
+        let i = start + q * T + lid;
+        if (i < params.n) {
+            data[i] = i;
+        }
     }
-    data[i] = i;
 }

@@ -1,7 +1,10 @@
-// adasph GPU backend: one pass of a workgroup tree reduction; workgroup g combines
-// src[g * T * K .. (g + 1) * T * K) into dst[g]. Repeated until one value is left.
+// adasph GPU backend: one pass of a workgroup reduction; workgroup g combines
+// src[g * T * K .. (g + 1) * T * K) into dst[g] (coalesced loads, then raking: G threads
+// combine T / G values each, one thread the G partial results, in a fixed order).
+// Repeated until one value is left.
 const T: u32 = {T}u;
 const K: u32 = {K}u;
+const G: u32 = {G}u;
 alias Elem = {ELEM};
 struct Params {
     n: u32,
@@ -14,6 +17,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> dst: array<Elem>;
 
 var<workgroup> sh: array<Elem, T>;
+var<workgroup> gs: array<Elem, G>;
 
 fn identity() -> Elem {
     return {IDENT};
@@ -38,13 +42,20 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         }
     }
     sh[lid] = acc;
-    for (var s = T / 2u; s > 0u; s = s >> 1u) {
-        workgroupBarrier();
-        if (lid < s) {
-            sh[lid] = combine(sh[lid], sh[lid + s]);
+    workgroupBarrier();
+    if (lid < G) {
+        var a = identity();
+        for (var j = 0u; j < T / G; j = j + 1u) {
+            a = combine(a, sh[lid * (T / G) + j]);
         }
+        gs[lid] = a;
     }
+    workgroupBarrier();
     if (lid == 0u) {
-        dst[g] = sh[0];
+        var a = identity();
+        for (var j = 0u; j < G; j = j + 1u) {
+            a = combine(a, gs[j]);
+        }
+        dst[g] = a;
     }
 }

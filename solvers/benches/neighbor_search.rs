@@ -1,0 +1,159 @@
+//! Neighbour-search build time per particle: `NeighborSearch::update` (support reduction,
+//! Morton sort of the set, cells, hash table, counting pass, scan, list pass) on `cpu` and
+//! on `gpu` (whatever adapter wgpu finds; on a machine without a GPU that is Mesa's
+//! lavapipe, a CPU emulation of Vulkan, so its figures are not GPU speeds).
+//!
+//! 3-D, 10,000 and 100,000 particles on a jittered lattice (spacing dx, jitter +-0.1 dx per
+//! axis), support radius h = 2 dx. Every measured update starts from the order the previous
+//! one left (the steady state of a simulation, where particles move little per step); the
+//! update ends with a 4-byte readback so that the GPU's queued work is included. Run with
+//! `cargo bench -p adasph-solvers --bench neighbor_search`; each case prints one
+//! `neighbor-bench:` line with the median of the measured samples.
+
+use adasph_backends::{create_backend, test_backend};
+use adasph_runtime::{Backend, BackendSelector, BufferId, ElemType, FieldPlan, HostData, ParticleSet};
+use adasph_solvers::neighbors::NeighborSearch;
+use criterion::{Criterion, criterion_group, criterion_main};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use std::cell::RefCell;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+const DX: f64 = 0.02;
+const H_OVER_DX: f64 = 2.0;
+const JITTER: f64 = 0.1;
+const SAMPLES: usize = 10;
+
+/// Lattice cells per axis for about `n` particles: 10,000 = 25 x 20 x 20, 100,000 = 50 x 50 x 40.
+fn cells_for(n: usize) -> [usize; 3] {
+    match n {
+        10_000 => [25, 20, 20],
+        100_000 => [50, 50, 40],
+        _ => {
+            let a = (n as f64).cbrt().round() as usize;
+            [a, a, a]
+        }
+    }
+}
+
+/// Positions (flattened, 3 per particle) of the jittered lattice, in lattice order.
+fn jittered_lattice(cells: [usize; 3]) -> Vec<f64> {
+    let mut rng = SmallRng::seed_from_u64(42);
+    let mut x = Vec::with_capacity(3 * cells.iter().product::<usize>());
+    for k in 0..cells[2] {
+        for j in 0..cells[1] {
+            for i in 0..cells[0] {
+                for c in [i, j, k] {
+                    x.push((c as f64 + 0.5 + JITTER * (2.0 * rng.random::<f64>() - 1.0)) * DX);
+                }
+            }
+        }
+    }
+    x
+}
+
+/// A benchmark's per-iteration times (one per criterion sample) and their median.
+#[derive(Default)]
+struct Samples(RefCell<Vec<f64>>);
+
+impl Samples {
+    fn record(&self, iters: u64, elapsed: Duration) {
+        self.0.borrow_mut().push(elapsed.as_secs_f64() / iters as f64);
+    }
+    /// The median over the last `SAMPLES` records (criterion's measurement samples; the
+    /// earlier ones are its warm-up).
+    fn median(&self) -> f64 {
+        let v = self.0.borrow();
+        let mut last: Vec<f64> = v[v.len().saturating_sub(SAMPLES)..].to_vec();
+        last.sort_by(f64::total_cmp);
+        let n = last.len();
+        if n == 0 {
+            f64::NAN
+        } else if n % 2 == 1 {
+            last[n / 2]
+        } else {
+            0.5 * (last[n / 2 - 1] + last[n / 2])
+        }
+    }
+}
+
+/// Wait for everything queued so far (a no-op cost on the CPU backend).
+fn sync(b: &mut dyn Backend, probe: BufferId) {
+    black_box(b.download(probe).unwrap());
+}
+
+fn bench_case(c: &mut Criterion, sel: BackendSelector, mut backend: Box<dyn Backend>, n: usize) {
+    let b = backend.as_mut();
+    let cells = cells_for(n);
+    let x = jittered_lattice(cells);
+    let n = x.len() / 3;
+    let hi = [cells[0] as f64 * DX, cells[1] as f64 * DX, cells[2] as f64 * DX];
+
+    let mut plan = FieldPlan::new("fluid");
+    plan.initialise("x", ElemType::Vec).unwrap();
+    plan.initialise("h", ElemType::Real).unwrap();
+    let mut set = ParticleSet::allocate(b, &plan, n).unwrap();
+    set.upload(b, "x", &HostData::Vec(x)).unwrap();
+    set.upload(b, "h", &HostData::Real(vec![H_OVER_DX * DX; n])).unwrap();
+    let probe = b.alloc(ElemType::U32, 1).unwrap();
+    let mut search = NeighborSearch::new(3, [0.0; 3], hi);
+    // The first update (lattice order -> Morton order) allocates the search's buffers and,
+    // on the GPU, builds the pipelines; it is not measured.
+    let t0 = Instant::now();
+    search.update(b, &mut set).unwrap();
+    sync(b, probe);
+    let first = t0.elapsed().as_secs_f64();
+
+    let samples = Samples::default();
+    {
+        let mut group = c.benchmark_group(format!("neighbor_search/{sel}"));
+        group
+            .sample_size(SAMPLES)
+            .warm_up_time(Duration::from_secs(1))
+            .measurement_time(Duration::from_secs(if sel == BackendSelector::Gpu { 5 } else { 3 }));
+        group.bench_function(format!("{n}"), |bench| {
+            bench.iter_custom(|iters| {
+                let t = Instant::now();
+                for _ in 0..iters {
+                    black_box(search.update(b, &mut set).unwrap());
+                    sync(b, probe);
+                }
+                let e = t.elapsed();
+                samples.record(iters, e);
+                e
+            })
+        });
+        group.finish();
+    }
+    let stats = search.stats();
+    let t = samples.median();
+    println!(
+        "neighbor-bench: backend={sel} device=\"{}\" n={n} pairs/particle={:.2} cells={} median_ms={:.3} \
+         ns/particle={:.1} first_update_ms={:.1}",
+        b.device_name(),
+        stats.pairs as f64 / n as f64,
+        stats.occupied_cells,
+        t * 1e3,
+        t * 1e9 / n as f64,
+        first * 1e3,
+    );
+    search.release(b);
+    b.free(probe);
+    set.free(b);
+}
+
+fn neighbor_benches(c: &mut Criterion) {
+    for n in [10_000, 100_000] {
+        bench_case(c, BackendSelector::Cpu, create_backend(BackendSelector::Cpu, 3).unwrap(), n);
+    }
+    for n in [10_000, 100_000] {
+        match test_backend(BackendSelector::Gpu, 3) {
+            Some(gpu) => bench_case(c, BackendSelector::Gpu, gpu, n),
+            None => println!("neighbor-bench: backend=gpu n={n} skipped: no GPU adapter"),
+        }
+    }
+}
+
+criterion_group!(benches, neighbor_benches);
+criterion_main!(benches);
