@@ -155,7 +155,7 @@ impl BackendSelector {
 
 impl fmt::Display for BackendSelector {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 

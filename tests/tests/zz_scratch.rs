@@ -3,9 +3,15 @@ use adasph_backends::shader_translate::validate;
 
 #[kernel]
 pub fn sel_flex(flag: Field<u32>, out: Out<u32>) {
-    out[i] = select(flag[i] > 0u32, 1, 0);
+    out[i] = select(flag[i] > 0u32, 1u32, 0u32);
 }
 
+
+#[kernel]
+pub fn flex_div(a: Field<i32>, out: Out<i32>) {
+    let n = 0;
+    out[i] = a[i] / n;
+}
 fn show(m: &KernelMeta) {
     for d in [2, 3] {
         let s = assemble(m, d, SphKernelKind::WendlandC4);
@@ -19,7 +25,7 @@ fn show(m: &KernelMeta) {
 
 #[test]
 fn scratch() {
-    for m in [&sel_flex] {
+    for m in [&sel_flex, &flex_div] {
         show(m);
     }
 }

@@ -1,5 +1,5 @@
 // adasph GPU backend: set every 32-bit word of a buffer to a repeating pattern of
-// `stride` words (1 for f32/u32/i32, 2 for vec2<f32>, 4 for padded vec3<f32>).
+// `stride` words (1 for f32/u32/i32, 2 for vec2<f32>, 4 for padded vec3<f32>: a power of two).
 // A workgroup handles T * K consecutive words, coalesced (word q * T + lid of its chunk).
 const T: u32 = {T}u;
 const K: u32 = {K}u;
@@ -19,7 +19,7 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
     for (var q = 0u; q < K; q = q + 1u) {
         let i = start + q * T + lid;
         if (i < params.n) {
-            data[i] = params.pattern[i % params.stride];
+            data[i] = params.pattern[i & (params.stride - 1u)];
         }
     }
 }

@@ -3,7 +3,7 @@
 // cnt[digit * T + thread]. R threads then turn each digit's row into exclusive prefixes,
 // starting at offsets[digit * num_blocks + block] (the scanned histogram), so that
 // cnt[d * T + t] is the output position of thread t's first key with digit d; each thread
-// then writes its keys in order, incrementing its own counters.
+// then writes its keys in order (reading them again), incrementing its own counters.
 // On the first pass (first == 1) the permutation read is the identity.
 const T: u32 = {T}u;
 const K: u32 = {K}u;
@@ -37,12 +37,10 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         cnt[d * T + lid] = 0u;
     }
     let start = blk * (T * K) + lid * K;
-    var ks: array<u32, K>;
     for (var q = 0u; q < K; q = q + 1u) {
         let idx = start + q;
         if (idx < params.n) {
             let key = keys_in[idx];
-            ks[q] = key;
             let slot = ((key >> params.shift) & params.mask) * T + lid;
             cnt[slot] = cnt[slot] + 1u;
         }
@@ -60,7 +58,7 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
     for (var q = 0u; q < K; q = q + 1u) {
         let idx = start + q;
         if (idx < params.n) {
-            let key = ks[q];
+            let key = keys_in[idx];
             let slot = ((key >> params.shift) & params.mask) * T + lid;
             let pos = cnt[slot];
             cnt[slot] = pos + 1u;
