@@ -25,14 +25,7 @@ fn pressure(rho: Field<Real>, rho0: Param<Real>, stiffness: Param<Real>, p: Out<
 
 /// The symmetric pressure acceleration a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij.
 #[kernel]
-fn pressure_acceleration(
-    x: Field<Vec>,
-    m: Field<Real>,
-    h: Field<Real>,
-    rho: Field<Real>,
-    p: Field<Real>,
-    a: Out<Vec>,
-) {
+fn pressure_acceleration(x: Field<Vec>, m: Field<Real>, h: Field<Real>, rho: Field<Real>, p: Field<Real>, a: Out<Vec>) {
     let mut acc = vec_zero();
     for j in neighbors() {
         let hij = 0.5 * (h[i] + h[j]);
@@ -47,6 +40,13 @@ fn max_acceleration(a: Field<Vec>) -> Real {
     length(a[i])
 }
 
+/// One backend's results: its selector, device, densities, accelerations and max |a|.
+struct Run {
+    selector: BackendSelector,
+    rho: Vec<f64>,
+    a: Vec<f64>,
+}
+
 const N_AXIS: usize = 24;
 const DX: f64 = 0.02;
 
@@ -57,7 +57,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for k in 0..n {
         let (a, b, c) = (k % N_AXIS, (k / N_AXIS) % N_AXIS, k / (N_AXIS * N_AXIS));
         let jitter = |s: usize| 0.1 * DX * (((k * 7919 + s * 104729) % 1000) as f64 / 1000.0 - 0.5);
-        x.extend([a as f64 * DX + jitter(0), b as f64 * DX + jitter(1), c as f64 * DX + jitter(2)]);
+        x.extend([
+            a as f64 * DX + jitter(0),
+            b as f64 * DX + jitter(1),
+            c as f64 * DX + jitter(2),
+        ]);
     }
     let rho0 = 1000.0;
     let h = vec![2.0 * DX; n];
@@ -69,7 +73,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     plan.add_module(
         "example",
-        &[&adasph::solvers::density::density, &pressure, &pressure_acceleration, &max_acceleration],
+        &[
+            &adasph::solvers::density::density,
+            &pressure,
+            &pressure_acceleration,
+            &max_acceleration,
+        ],
     )?;
     plan.validate()?;
 
@@ -99,7 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("{}", plan.memory_report(n, 4, 3));
 
-    let mut results: Vec<(BackendSelector, String, Vec<f64>, Vec<f64>, f64)> = Vec::new();
+    let mut results: Vec<Run> = Vec::new();
     for sel in BackendSelector::ALL {
         let mut backend = match create_backend(sel, 3) {
             Ok(b) => b,
@@ -121,9 +130,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         b.upload(nb.list, &list)?;
 
         let start = Instant::now();
-        KernelLaunch::new(&adasph::solvers::density::density, &set).neighbors(None, nb).run(b)?;
-        KernelLaunch::new(&pressure, &set).real("rho0", rho0).real("stiffness", 1.0e5).run(b)?;
-        KernelLaunch::new(&pressure_acceleration, &set).neighbors(None, nb).run(b)?;
+        KernelLaunch::new(&adasph::solvers::density::density, &set)
+            .neighbors(None, nb)
+            .run(b)?;
+        KernelLaunch::new(&pressure, &set)
+            .real("rho0", rho0)
+            .real("stiffness", 1.0e5)
+            .run(b)?;
+        KernelLaunch::new(&pressure_acceleration, &set)
+            .neighbors(None, nb)
+            .run(b)?;
         let a_max = match KernelLaunch::new(&max_acceleration, &set).run(b)? {
             ReduceValue::Real(v) => v,
             other => return Err(format!("unexpected reduction {other:?}").into()),
@@ -136,30 +152,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             b.device_name(),
             elapsed.as_secs_f64() * 1e3
         );
-        results.push((sel, b.device_name(), rho, a, a_max));
+        results.push(Run { selector: sel, rho, a });
     }
 
     // Agreement: every backend against f64, and GPU against CPU f32.
     let deviation = |u: &[f64], v: &[f64], scale: f64| {
-        u.iter().zip(v).map(|(a, b)| (a - b).abs() / scale).fold(0.0f64, f64::max)
+        u.iter()
+            .zip(v)
+            .map(|(a, b)| (a - b).abs() / scale)
+            .fold(0.0f64, f64::max)
     };
     let scale_of = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let (_, _, rho_ref, a_ref, _) = &results[0];
-    let (rho_scale, a_scale) = (scale_of(rho_ref), scale_of(a_ref));
-    for (sel, _, rho, a, _) in &results[1..] {
+    let reference = &results[0];
+    let (rho_scale, a_scale) = (scale_of(&reference.rho), scale_of(&reference.a));
+    for r in &results[1..] {
         println!(
-            "{sel:>7} vs cpu-f64: density {:.2e}, acceleration {:.2e} (relative to the largest value)",
-            deviation(rho, rho_ref, rho_scale),
-            deviation(a, a_ref, a_scale)
+            "{:>7} vs cpu-f64: density {:.2e}, acceleration {:.2e} (relative to the largest value)",
+            r.selector,
+            deviation(&r.rho, &reference.rho, rho_scale),
+            deviation(&r.a, &reference.a, a_scale)
         );
     }
-    if results.len() == 3 {
-        let (_, _, rho_cpu, a_cpu, _) = &results[1];
-        let (_, _, rho_gpu, a_gpu, _) = &results[2];
+    if let [_, cpu, gpu] = &results[..] {
         println!(
             "    gpu vs cpu:     density {:.2e}, acceleration {:.2e}",
-            deviation(rho_gpu, rho_cpu, rho_scale),
-            deviation(a_gpu, a_cpu, a_scale)
+            deviation(&gpu.rho, &cpu.rho, rho_scale),
+            deviation(&gpu.a, &cpu.a, a_scale)
         );
     }
     Ok(())

@@ -1,7 +1,9 @@
 //! The `adasph` command line.
 
+mod run_command;
+
 use adasph_backends::shader_translate;
-use adasph_runtime::{SphKernelKind, wgsl_module};
+use adasph_runtime::{BackendSelector, SphKernelKind, wgsl_module};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -10,11 +12,42 @@ use std::process::ExitCode;
 #[command(name = "adasph", version, about = "Spatially adaptive incompressible SPH")]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
+
+/// The scene `cargo run --release` runs without arguments: the 3-D dam break, coarser.
+const DEFAULT_SCENE: &str = "scenes/dam_break_3d.json";
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a scene: stats.csv, VTK frames, a PNG of the last frame and a checkpoint in --out.
+    Run {
+        /// The scene file (JSON).
+        scene: PathBuf,
+        /// cpu, cpu-f64 or gpu.
+        #[arg(long, default_value = "cpu")]
+        backend: BackendSelector,
+        /// Output folder (default: out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scene key, e.g. --set solver.kind=wcsph (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Continue from a checkpoint written by an earlier run of the same scene.
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// The modules, kernels and fields a scene uses and its memory report, without running it.
+    Info {
+        scene: PathBuf,
+        #[arg(long, default_value = "cpu")]
+        backend: BackendSelector,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
     /// List every kernel with its data flow (fields read at i, at neighbours, written).
     Kernels,
     /// Write every kernel's WGSL (2-D and 3-D) and its SPIR-V, MSL, HLSL and GLSL translations.
@@ -28,11 +61,35 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Kernels => {
+        None => run_command::run(run_command::RunOptions {
+            scene: PathBuf::from(DEFAULT_SCENE),
+            backend: BackendSelector::Cpu,
+            out: None,
+            set: vec!["particle_radius=0.03".into()],
+            resume: None,
+            quiet: false,
+        }),
+        Some(Command::Run {
+            scene,
+            backend,
+            out,
+            set,
+            resume,
+            quiet,
+        }) => run_command::run(run_command::RunOptions {
+            scene,
+            backend,
+            out,
+            set,
+            resume,
+            quiet,
+        }),
+        Some(Command::Info { scene, backend, set }) => info(&scene, backend, &set),
+        Some(Command::Kernels) => {
             print_kernels();
             Ok(())
         }
-        Command::Shaders { out } => write_shaders(&out),
+        Some(Command::Shaders { out }) => write_shaders(&out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -43,16 +100,43 @@ fn main() -> ExitCode {
     }
 }
 
+fn info(scene: &std::path::Path, backend: BackendSelector, set: &[String]) -> Result<(), String> {
+    let s = adasph_runtime::scene::Scene::load(scene, set).map_err(|e| e.to_string())?;
+    let sim = adasph_solvers::simulation::Simulation::new(s, backend).map_err(|e| e.to_string())?;
+    println!(
+        "scene {}: {} fluid particles, {} boundary particles",
+        scene.display(),
+        sim.particles(),
+        sim.boundary_particles()
+    );
+    for (module, kernels) in sim.modules() {
+        println!(
+            "module {module}: {}",
+            kernels.iter().map(|k| k.name).collect::<Vec<_>>().join(", ")
+        );
+    }
+    println!("{}", sim.memory_report());
+    Ok(())
+}
+
 fn print_kernels() {
     for k in adasph_solvers::kernels() {
         let names = |f: &dyn Fn(&adasph_runtime::ParamMeta) -> bool| {
-            k.params.iter().filter(|p| f(p)).map(|p| p.name).collect::<Vec<_>>().join(", ")
+            k.params
+                .iter()
+                .filter(|p| f(p))
+                .map(|p| p.name)
+                .collect::<Vec<_>>()
+                .join(", ")
         };
         println!("{} ({})", k.name, k.source);
         println!("  read at i:     {}", names(&|p| p.read_at_i));
         println!("  read at other: {}", names(&|p| p.read_at_other));
         println!("  written:       {}", names(&|p| p.written));
-        println!("  parameters:    {}", names(&|p| p.kind == adasph_runtime::ParamKind::Param));
+        println!(
+            "  parameters:    {}",
+            names(&|p| p.kind == adasph_runtime::ParamKind::Param)
+        );
         if let Some(r) = k.reduce {
             println!("  reduction:     {:?} of {}", r.op, r.ty.dsl_name());
         }

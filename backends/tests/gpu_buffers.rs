@@ -60,7 +60,10 @@ fn gpu_device_name_selector_and_dimensions() {
     assert_eq!(b.dim(), 2);
     let name = b.device_name();
     assert!(!name.is_empty());
-    assert!(name.contains("Vulkan") || name.contains("Metal") || name.contains("Dx12") || name.contains("Gl"), "{name}");
+    assert!(
+        name.contains("Vulkan") || name.contains("Metal") || name.contains("Dx12") || name.contains("Gl"),
+        "{name}"
+    );
     assert_eq!(b.memory_bytes(), 0);
     assert_eq!(b.pipelines_built(), 0);
     let Some(b3) = gpu(3) else { return };
@@ -114,7 +117,12 @@ fn gpu_memory_bytes_counts_live_buffers() {
         let Some(mut b) = gpu(dim) else { return };
         let mut ids = Vec::new();
         let mut expect = 0usize;
-        for (ty, n) in [(ElemType::Real, 100), (ElemType::Vec, 100), (ElemType::U32, 7), (ElemType::I32, 0)] {
+        for (ty, n) in [
+            (ElemType::Real, 100),
+            (ElemType::Vec, 100),
+            (ElemType::U32, 7),
+            (ElemType::I32, 0),
+        ] {
             ids.push(b.alloc(ty, n).unwrap());
             // Every binding has at least 16 bytes.
             expect += (n * device_bytes(ty, dim)).max(16);
@@ -271,7 +279,10 @@ fn gpu_buffer_errors() {
     // Unknown buffers.
     let gone = BufferId(12345);
     assert_eq!(b.download(gone), Err(BackendError::UnknownBuffer(gone)));
-    assert_eq!(b.upload(gone, &HostData::U32(vec![])), Err(BackendError::UnknownBuffer(gone)));
+    assert_eq!(
+        b.upload(gone, &HostData::U32(vec![])),
+        Err(BackendError::UnknownBuffer(gone))
+    );
     assert_eq!(b.fill(gone, ParamValue::U32(1)), Err(BackendError::UnknownBuffer(gone)));
     assert_eq!(b.buffer_type(gone), Err(BackendError::UnknownBuffer(gone)));
     // Fill with a value of another type.
@@ -281,9 +292,12 @@ fn gpu_buffer_errors() {
     ));
     // Gather: permutation type, lengths, element types, aliasing.
     let r2 = b.alloc(ElemType::Real, 4).unwrap();
-    assert!(matches!(b.gather(r, r2, r2, 4), Err(_)));
+    assert!(matches!(b.gather(r, r2, r2, 4), Err(BackendError::TypeMismatch { .. })));
     assert!(matches!(b.gather(r, u, v, 2), Err(BackendError::TypeMismatch { .. })));
-    assert!(matches!(b.gather(r, u, r2, 5), Err(BackendError::LengthMismatch { .. })));
+    assert!(matches!(
+        b.gather(r, u, r2, 5),
+        Err(BackendError::LengthMismatch { .. })
+    ));
     assert!(b.gather(r, u, r, 4).is_err());
     // Nothing above broke the device: a round trip still works.
     b.upload(r, &HostData::Real(vec![1.0, 2.0, 3.0, 4.0])).unwrap();

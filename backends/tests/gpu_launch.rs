@@ -24,7 +24,7 @@ const fn param(name: &'static str, kind: ParamKind, ty: ElemType) -> ParamMeta {
         set: None,
         read_at_i: !matches!(kind, ParamKind::Out),
         read_at_other: false,
-        written: kind.writes(),
+        written: matches!(kind, ParamKind::Out | ParamKind::InOut | ParamKind::Scatter),
     }
 }
 
@@ -95,21 +95,117 @@ kernel!(
 );
 
 const REAL_FIELD: &[ParamMeta] = &[param("x", Field, Real)];
-kernel!(SUM_REAL, REAL_FIELD, "    reduce_out[i] = f_x[i];\n", Some(ReduceMeta { op: ReduceOp::Sum, ty: Real }));
-kernel!(MAX_REAL, REAL_FIELD, "    reduce_out[i] = f_x[i];\n", Some(ReduceMeta { op: ReduceOp::Max, ty: Real }));
-kernel!(MIN_REAL, REAL_FIELD, "    reduce_out[i] = f_x[i];\n", Some(ReduceMeta { op: ReduceOp::Min, ty: Real }));
+kernel!(
+    SUM_REAL,
+    REAL_FIELD,
+    "    reduce_out[i] = f_x[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Sum,
+        ty: Real
+    })
+);
+kernel!(
+    MAX_REAL,
+    REAL_FIELD,
+    "    reduce_out[i] = f_x[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Max,
+        ty: Real
+    })
+);
+kernel!(
+    MIN_REAL,
+    REAL_FIELD,
+    "    reduce_out[i] = f_x[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Min,
+        ty: Real
+    })
+);
 const U32_FIELD: &[ParamMeta] = &[param("u", Field, U32)];
-kernel!(MAX_U32, U32_FIELD, "    reduce_out[i] = f_u[i];\n", Some(ReduceMeta { op: ReduceOp::Max, ty: U32 }));
-kernel!(MIN_U32, U32_FIELD, "    reduce_out[i] = f_u[i];\n", Some(ReduceMeta { op: ReduceOp::Min, ty: U32 }));
-kernel!(SUM_U32, U32_FIELD, "    reduce_out[i] = f_u[i];\n", Some(ReduceMeta { op: ReduceOp::Sum, ty: U32 }));
+kernel!(
+    MAX_U32,
+    U32_FIELD,
+    "    reduce_out[i] = f_u[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Max,
+        ty: U32
+    })
+);
+kernel!(
+    MIN_U32,
+    U32_FIELD,
+    "    reduce_out[i] = f_u[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Min,
+        ty: U32
+    })
+);
+kernel!(
+    SUM_U32,
+    U32_FIELD,
+    "    reduce_out[i] = f_u[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Sum,
+        ty: U32
+    })
+);
 const I32_FIELD: &[ParamMeta] = &[param("k", Field, I32)];
-kernel!(MAX_I32, I32_FIELD, "    reduce_out[i] = f_k[i];\n", Some(ReduceMeta { op: ReduceOp::Max, ty: I32 }));
-kernel!(MIN_I32, I32_FIELD, "    reduce_out[i] = f_k[i];\n", Some(ReduceMeta { op: ReduceOp::Min, ty: I32 }));
-kernel!(SUM_I32, I32_FIELD, "    reduce_out[i] = f_k[i];\n", Some(ReduceMeta { op: ReduceOp::Sum, ty: I32 }));
+kernel!(
+    MAX_I32,
+    I32_FIELD,
+    "    reduce_out[i] = f_k[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Max,
+        ty: I32
+    })
+);
+kernel!(
+    MIN_I32,
+    I32_FIELD,
+    "    reduce_out[i] = f_k[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Min,
+        ty: I32
+    })
+);
+kernel!(
+    SUM_I32,
+    I32_FIELD,
+    "    reduce_out[i] = f_k[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Sum,
+        ty: I32
+    })
+);
 const VEC_FIELD: &[ParamMeta] = &[param("v", Field, V)];
-kernel!(SUM_VEC, VEC_FIELD, "    reduce_out[i] = f_v[i];\n", Some(ReduceMeta { op: ReduceOp::Sum, ty: V }));
-kernel!(MAX_SPEED, VEC_FIELD, "    reduce_out[i] = length(f_v[i]);\n", Some(ReduceMeta { op: ReduceOp::Max, ty: Real }));
-kernel!(MAX_VEC, VEC_FIELD, "    reduce_out[i] = f_v[i];\n", Some(ReduceMeta { op: ReduceOp::Max, ty: V }));
+kernel!(
+    SUM_VEC,
+    VEC_FIELD,
+    "    reduce_out[i] = f_v[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Sum,
+        ty: V
+    })
+);
+kernel!(
+    MAX_SPEED,
+    VEC_FIELD,
+    "    reduce_out[i] = length(f_v[i]);\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Max,
+        ty: Real
+    })
+);
+kernel!(
+    MAX_VEC,
+    VEC_FIELD,
+    "    reduce_out[i] = f_v[i];\n",
+    Some(ReduceMeta {
+        op: ReduceOp::Max,
+        ty: V
+    })
+);
 
 kernel!(
     NEIGHBOR_SUM,
@@ -189,7 +285,12 @@ fn ints(b: &mut dyn Backend, id: BufferId) -> Vec<i32> {
     }
 }
 
-fn launch(b: &mut dyn Backend, k: &'static KernelMeta, n: usize, args: &[LaunchArg]) -> Result<ReduceValue, BackendError> {
+fn launch(
+    b: &mut dyn Backend,
+    k: &'static KernelMeta,
+    n: usize,
+    args: &[LaunchArg],
+) -> Result<ReduceValue, BackendError> {
     b.launch(&Launch {
         kernel: k,
         n,
@@ -225,7 +326,10 @@ fn gpu_launch_affine_kernel() {
             let yb = b.alloc(Real, n + 10).unwrap();
             b.fill(yb, ParamValue::Real(-7.0)).unwrap();
             let a = 0.375;
-            assert_eq!(launch(b.as_mut(), &AFFINE, n, &[buf(xb), buf(yb), real(a)]), Ok(ReduceValue::None));
+            assert_eq!(
+                launch(b.as_mut(), &AFFINE, n, &[buf(xb), buf(yb), real(a)]),
+                Ok(ReduceValue::None)
+            );
             let y = reals(b.as_mut(), yb);
             for k in 0..n {
                 let want = 2.0 * (x[k] as f32 as f64) + a;
@@ -327,22 +431,48 @@ fn gpu_reductions_against_cpu() {
             let sum = launch(b.as_mut(), &SUM_REAL, n, &[buf(xb)]).unwrap().as_real().unwrap();
             close(sum, xf.iter().sum(), abs_sum, &format!("sum n={n}"));
             let max = launch(b.as_mut(), &MAX_REAL, n, &[buf(xb)]).unwrap();
-            assert_eq!(max, ReduceValue::Real(xf.iter().copied().fold(f64::NEG_INFINITY, f64::max)), "n={n}");
+            assert_eq!(
+                max,
+                ReduceValue::Real(xf.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+                "n={n}"
+            );
             let min = launch(b.as_mut(), &MIN_REAL, n, &[buf(xb)]).unwrap();
-            assert_eq!(min, ReduceValue::Real(xf.iter().copied().fold(f64::INFINITY, f64::min)), "n={n}");
+            assert_eq!(
+                min,
+                ReduceValue::Real(xf.iter().copied().fold(f64::INFINITY, f64::min)),
+                "n={n}"
+            );
 
             let u: Vec<u32> = (0..n).map(|_| rng.random::<u32>() >> rng.random_range(0..32)).collect();
             let ub = upload(b.as_mut(), HostData::U32(u.clone()));
-            assert_eq!(launch(b.as_mut(), &MAX_U32, n, &[buf(ub)]).unwrap().as_u32(), u.iter().copied().max());
-            assert_eq!(launch(b.as_mut(), &MIN_U32, n, &[buf(ub)]).unwrap().as_u32(), u.iter().copied().min());
+            assert_eq!(
+                launch(b.as_mut(), &MAX_U32, n, &[buf(ub)]).unwrap().as_u32(),
+                u.iter().copied().max()
+            );
+            assert_eq!(
+                launch(b.as_mut(), &MIN_U32, n, &[buf(ub)]).unwrap().as_u32(),
+                u.iter().copied().min()
+            );
             let wrapping = u.iter().fold(0u32, |a, &v| a.wrapping_add(v));
-            assert_eq!(launch(b.as_mut(), &SUM_U32, n, &[buf(ub)]).unwrap(), ReduceValue::U32(wrapping));
+            assert_eq!(
+                launch(b.as_mut(), &SUM_U32, n, &[buf(ub)]).unwrap(),
+                ReduceValue::U32(wrapping)
+            );
 
             let k: Vec<i32> = (0..n).map(|_| rng.random_range(-100_000..100_000)).collect();
             let kb = upload(b.as_mut(), HostData::I32(k.clone()));
-            assert_eq!(launch(b.as_mut(), &MAX_I32, n, &[buf(kb)]).unwrap(), ReduceValue::I32(*k.iter().max().unwrap()));
-            assert_eq!(launch(b.as_mut(), &MIN_I32, n, &[buf(kb)]).unwrap(), ReduceValue::I32(*k.iter().min().unwrap()));
-            assert_eq!(launch(b.as_mut(), &SUM_I32, n, &[buf(kb)]).unwrap(), ReduceValue::I32(k.iter().sum()));
+            assert_eq!(
+                launch(b.as_mut(), &MAX_I32, n, &[buf(kb)]).unwrap(),
+                ReduceValue::I32(*k.iter().max().unwrap())
+            );
+            assert_eq!(
+                launch(b.as_mut(), &MIN_I32, n, &[buf(kb)]).unwrap(),
+                ReduceValue::I32(*k.iter().min().unwrap())
+            );
+            assert_eq!(
+                launch(b.as_mut(), &SUM_I32, n, &[buf(kb)]).unwrap(),
+                ReduceValue::I32(k.iter().sum())
+            );
 
             let v: Vec<f64> = (0..n * d).map(|_| rng.random_range(-10.0..10.0)).collect();
             let vf: Vec<f64> = v.iter().map(|&c| c as f32 as f64).collect();
@@ -356,7 +486,10 @@ fn gpu_reductions_against_cpu() {
                 let scale: f64 = (0..n).map(|p| vf[p * d + j].abs()).sum();
                 close(s[j], want, scale, &format!("vec sum [{j}] n={n}"));
             }
-            let speed = launch(b.as_mut(), &MAX_SPEED, n, &[buf(vb)]).unwrap().as_real().unwrap();
+            let speed = launch(b.as_mut(), &MAX_SPEED, n, &[buf(vb)])
+                .unwrap()
+                .as_real()
+                .unwrap();
             let want = (0..n)
                 .map(|p| (0..d).map(|j| vf[p * d + j].powi(2)).sum::<f64>().sqrt())
                 .fold(0.0, f64::max);
@@ -376,21 +509,48 @@ fn gpu_reductions_of_nothing_are_identities() {
     let k = b.alloc(I32, 0).unwrap();
     let v = b.alloc(V, 0).unwrap();
     assert_eq!(launch(b.as_mut(), &SUM_REAL, 0, &[buf(r)]), Ok(ReduceValue::Real(0.0)));
-    assert_eq!(launch(b.as_mut(), &MAX_REAL, 0, &[buf(r)]), Ok(ReduceValue::Real(f64::NEG_INFINITY)));
-    assert_eq!(launch(b.as_mut(), &MIN_REAL, 0, &[buf(r)]), Ok(ReduceValue::Real(f64::INFINITY)));
+    assert_eq!(
+        launch(b.as_mut(), &MAX_REAL, 0, &[buf(r)]),
+        Ok(ReduceValue::Real(f64::NEG_INFINITY))
+    );
+    assert_eq!(
+        launch(b.as_mut(), &MIN_REAL, 0, &[buf(r)]),
+        Ok(ReduceValue::Real(f64::INFINITY))
+    );
     assert_eq!(launch(b.as_mut(), &MAX_U32, 0, &[buf(u)]), Ok(ReduceValue::U32(0)));
-    assert_eq!(launch(b.as_mut(), &MIN_U32, 0, &[buf(u)]), Ok(ReduceValue::U32(u32::MAX)));
-    assert_eq!(launch(b.as_mut(), &MAX_I32, 0, &[buf(k)]), Ok(ReduceValue::I32(i32::MIN)));
-    assert_eq!(launch(b.as_mut(), &MIN_I32, 0, &[buf(k)]), Ok(ReduceValue::I32(i32::MAX)));
-    assert_eq!(launch(b.as_mut(), &SUM_VEC, 0, &[buf(v)]), Ok(ReduceValue::Vec(vec![0.0; 3])));
+    assert_eq!(
+        launch(b.as_mut(), &MIN_U32, 0, &[buf(u)]),
+        Ok(ReduceValue::U32(u32::MAX))
+    );
+    assert_eq!(
+        launch(b.as_mut(), &MAX_I32, 0, &[buf(k)]),
+        Ok(ReduceValue::I32(i32::MIN))
+    );
+    assert_eq!(
+        launch(b.as_mut(), &MIN_I32, 0, &[buf(k)]),
+        Ok(ReduceValue::I32(i32::MAX))
+    );
+    assert_eq!(
+        launch(b.as_mut(), &SUM_VEC, 0, &[buf(v)]),
+        Ok(ReduceValue::Vec(vec![0.0; 3]))
+    );
     // A non-reduction over nothing does nothing.
     let y = b.alloc(Real, 0).unwrap();
-    assert_eq!(launch(b.as_mut(), &AFFINE, 0, &[buf(r), buf(y), real(1.0)]), Ok(ReduceValue::None));
+    assert_eq!(
+        launch(b.as_mut(), &AFFINE, 0, &[buf(r), buf(y), real(1.0)]),
+        Ok(ReduceValue::None)
+    );
     // One element of extremes: max of {-inf} is -inf, min of {+inf} is +inf.
     let one = upload(b.as_mut(), HostData::Real(vec![f64::NEG_INFINITY]));
-    assert_eq!(launch(b.as_mut(), &MAX_REAL, 1, &[buf(one)]), Ok(ReduceValue::Real(f64::NEG_INFINITY)));
+    assert_eq!(
+        launch(b.as_mut(), &MAX_REAL, 1, &[buf(one)]),
+        Ok(ReduceValue::Real(f64::NEG_INFINITY))
+    );
     let big = upload(b.as_mut(), HostData::I32(vec![i32::MIN, i32::MIN + 1]));
-    assert_eq!(launch(b.as_mut(), &MIN_I32, 2, &[buf(big)]), Ok(ReduceValue::I32(i32::MIN)));
+    assert_eq!(
+        launch(b.as_mut(), &MIN_I32, 2, &[buf(big)]),
+        Ok(ReduceValue::I32(i32::MIN))
+    );
 }
 
 /// A random CSR neighbour list over `n` particles with indices below `m`.
@@ -490,11 +650,20 @@ fn check_sdf<const D: usize>(b: &mut dyn Backend, scene: &SdfScene, rng: &mut Sm
         let mut c = [0.0; D];
         c.copy_from_slice(&pf[i * D..i * D + D]);
         let want = scene.distance::<f64, D>(SVec(c));
-        assert!((d[i] - want).abs() <= 1e-4 * want.abs().max(1.0), "sdf at {c:?}: got {} want {want}", d[i]);
+        assert!(
+            (d[i] - want).abs() <= 1e-4 * want.abs().max(1.0),
+            "sdf at {c:?}: got {} want {want}",
+            d[i]
+        );
         if want.abs() > 1e-2 && !scene.primitives.is_empty() {
             let wg = scene.gradient::<f64, D>(SVec(c));
             for j in 0..D {
-                assert!((g[i * D + j] - wg.0[j]).abs() <= 1e-3, "sdf_grad at {c:?}: {:?} vs {:?}", &g[i * D..i * D + D], wg);
+                assert!(
+                    (g[i * D + j] - wg.0[j]).abs() <= 1e-3,
+                    "sdf_grad at {c:?}: {:?} vs {:?}",
+                    &g[i * D..i * D + D],
+                    wg
+                );
             }
         }
     }
@@ -548,7 +717,11 @@ fn check_w<const D: usize>(b: &mut dyn Backend, rng: &mut SmallRng) {
         let mut c = [0.0; D];
         c.copy_from_slice(&rf[i * D..i * D + D]);
         let want = WendlandC4::w::<f64, D>(SVec(c), h);
-        assert!((w[i] - want).abs() <= 1e-5 * w0, "W({c:?}, {h}): got {} want {want}", w[i]);
+        assert!(
+            (w[i] - want).abs() <= 1e-5 * w0,
+            "W({c:?}, {h}): got {} want {want}",
+            w[i]
+        );
     }
 }
 
@@ -607,25 +780,66 @@ fn gpu_launch_errors_are_errors_not_panics() {
     let k = "AFFINE";
     // Argument count.
     bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y)]), k, "2 arguments");
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), real(1.0), real(2.0)]), k, "4 arguments");
-    // Buffer of the wrong element type.
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(u), buf(y), real(1.0)]), k, "`x: Field<Real>`");
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(v), real(1.0)]), k, "`y: Out<Real>`");
-    // Too short for the launch.
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(short), buf(y), real(1.0)]), k, "5 elements");
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(short), real(1.0)]), k, "`y");
-    // Values and buffers swapped, values of the wrong type.
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[real(1.0), buf(y), real(1.0)]), k, "needs a buffer");
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), buf(x)]), k, "uniform value");
     bad_launch(
-        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), LaunchArg::Value(ParamValue::U32(1))]),
+        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), real(1.0), real(2.0)]),
+        k,
+        "4 arguments",
+    );
+    // Buffer of the wrong element type.
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(u), buf(y), real(1.0)]),
+        k,
+        "`x: Field<Real>`",
+    );
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(v), real(1.0)]),
+        k,
+        "`y: Out<Real>`",
+    );
+    // Too short for the launch.
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(short), buf(y), real(1.0)]),
+        k,
+        "5 elements",
+    );
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(short), real(1.0)]),
+        k,
+        "`y",
+    );
+    // Values and buffers swapped, values of the wrong type.
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[real(1.0), buf(y), real(1.0)]),
+        k,
+        "needs a buffer",
+    );
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), buf(x)]),
+        k,
+        "uniform value",
+    );
+    bad_launch(
+        launch(
+            b.as_mut(),
+            &AFFINE,
+            10,
+            &[buf(x), buf(y), LaunchArg::Value(ParamValue::U32(1))],
+        ),
         k,
         "`a: Param<Real>`",
     );
     // Unknown buffer.
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(BufferId(4242)), buf(y), real(1.0)]), k, "unknown buffer");
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(BufferId(4242)), buf(y), real(1.0)]),
+        k,
+        "unknown buffer",
+    );
     // A written buffer bound twice.
-    bad_launch(launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(x), real(1.0)]), k, "bound to both");
+    bad_launch(
+        launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(x), real(1.0)]),
+        k,
+        "bound to both",
+    );
     // Neighbour sets: count, type, length.
     let off = upload(b.as_mut(), HostData::U32(vec![0; 11]));
     let off_short = upload(b.as_mut(), HostData::U32(vec![0; 10]));
@@ -640,22 +854,35 @@ fn gpu_launch_errors_are_errors_not_panics() {
     };
     bad_launch(nl(b.as_mut(), &[]), "NEIGHBOR_SUM", "0 neighbour lists");
     bad_launch(
-        nl(b.as_mut(), &[NeighborBuffers { offsets: off_short, list }]),
+        nl(
+            b.as_mut(),
+            &[NeighborBuffers {
+                offsets: off_short,
+                list,
+            }],
+        ),
         "NEIGHBOR_SUM",
         "10 elements, 11 needed",
     );
-    bad_launch(nl(b.as_mut(), &[NeighborBuffers { offsets: x, list }]), "NEIGHBOR_SUM", "u32 expected");
     bad_launch(
-        nl(b.as_mut(), &[NeighborBuffers { offsets: off, list: y }]),
+        nl(b.as_mut(), &[NeighborBuffers { offsets: x, list }]),
         "NEIGHBOR_SUM",
-        "bound to both",
+        "u32 expected",
     );
     nl(b.as_mut(), &[NeighborBuffers { offsets: off, list }]).unwrap();
     assert_eq!(reals(b.as_mut(), y), vec![0.0; 10], "no neighbours: zero sums");
     // A reduction that has no meaning.
-    bad_launch(launch(b.as_mut(), &MAX_VEC, 10, &[buf(v)]), "MAX_VEC", "Max reduction of Vec");
+    bad_launch(
+        launch(b.as_mut(), &MAX_VEC, 10, &[buf(v)]),
+        "MAX_VEC",
+        "Max reduction of Vec",
+    );
     // Kernel WGSL that does not compile is an error naming the kernel.
-    kernel!(BROKEN, &[param("y", Out, Real)], "    f_y[i] = no_such_function(1.0);\n");
+    kernel!(
+        BROKEN,
+        &[param("y", Out, Real)],
+        "    f_y[i] = no_such_function(1.0);\n"
+    );
     bad_launch(launch(b.as_mut(), &BROKEN, 10, &[buf(y)]), "BROKEN", "rejected");
     // The backend still works after all of this.
     launch(b.as_mut(), &AFFINE, 10, &[buf(x), buf(y), real(0.5)]).unwrap();

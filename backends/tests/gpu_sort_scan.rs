@@ -15,7 +15,11 @@ fn gpu() -> Option<Box<dyn Backend>> {
 }
 
 fn mask(key_bits: u32) -> u32 {
-    if key_bits >= 32 { u32::MAX } else { (1u32 << key_bits) - 1 }
+    if key_bits >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << key_bits) - 1
+    }
 }
 
 /// The CPU reference: std's stable sort of the indices by the masked key.
@@ -75,7 +79,12 @@ fn gpu_sort_by_key_random_and_duplicate_keys() {
             let random: Vec<u32> = (0..n).map(|_| rng.random::<u32>() & m).collect();
             check_sort(b.as_mut(), &random, key_bits, &format!("random n={n} bits={key_bits}"));
             let dups: Vec<u32> = (0..n).map(|_| rng.random_range(0..7u32) * (m / 7)).collect();
-            check_sort(b.as_mut(), &dups, key_bits, &format!("duplicates n={n} bits={key_bits}"));
+            check_sort(
+                b.as_mut(),
+                &dups,
+                key_bits,
+                &format!("duplicates n={n} bits={key_bits}"),
+            );
         }
     }
 }
@@ -151,11 +160,17 @@ fn check_scan(b: &mut dyn Backend, input: &[u32], extra: usize, what: &str) {
     let got = download_u32(b, o);
     if got[..n] != want[..] {
         let first = (0..n).find(|&k| got[k] != want[k]).unwrap_or(0);
-        panic!("{what}: differs first at {first}: got {} want {}", got[first], want[first]);
+        panic!(
+            "{what}: differs first at {first}: got {} want {}",
+            got[first], want[first]
+        );
     }
     if extra > 0 {
         assert_eq!(got[n], acc, "{what}: output[n]");
-        assert!(got[n + 1..].iter().all(|&x| x == 0xffff_fff0), "{what}: past n + 1 changed");
+        assert!(
+            got[n + 1..].iter().all(|&x| x == 0xffff_fff0),
+            "{what}: past n + 1 changed"
+        );
     }
     assert_eq!(download_u32(b, i), input, "{what}: input changed");
     b.free(i);
@@ -203,15 +218,39 @@ fn gpu_sort_and_scan_errors() {
     let p = b.alloc(ElemType::U32, 10).unwrap();
     let r = b.alloc(ElemType::Real, 10).unwrap();
     let short = b.alloc(ElemType::U32, 5).unwrap();
-    assert!(matches!(b.sort_by_key(r, p, 10, 32), Err(BackendError::TypeMismatch { .. })));
-    assert!(matches!(b.sort_by_key(k, r, 10, 32), Err(BackendError::TypeMismatch { .. })));
-    assert!(matches!(b.sort_by_key(k, short, 10, 32), Err(BackendError::LengthMismatch { .. })));
-    assert!(matches!(b.sort_by_key(k, p, 11, 32), Err(BackendError::LengthMismatch { .. })));
+    assert!(matches!(
+        b.sort_by_key(r, p, 10, 32),
+        Err(BackendError::TypeMismatch { .. })
+    ));
+    assert!(matches!(
+        b.sort_by_key(k, r, 10, 32),
+        Err(BackendError::TypeMismatch { .. })
+    ));
+    assert!(matches!(
+        b.sort_by_key(k, short, 10, 32),
+        Err(BackendError::LengthMismatch { .. })
+    ));
+    assert!(matches!(
+        b.sort_by_key(k, p, 11, 32),
+        Err(BackendError::LengthMismatch { .. })
+    ));
     assert!(b.sort_by_key(k, k, 10, 32).is_err());
-    assert!(matches!(b.exclusive_scan(r, k, 10), Err(BackendError::TypeMismatch { .. })));
-    assert!(matches!(b.exclusive_scan(k, short, 10), Err(BackendError::LengthMismatch { .. })));
-    assert!(matches!(b.exclusive_scan(k, p, 11), Err(BackendError::LengthMismatch { .. })));
-    assert_eq!(b.exclusive_scan(BufferId(999), p, 1), Err(BackendError::UnknownBuffer(BufferId(999))));
+    assert!(matches!(
+        b.exclusive_scan(r, k, 10),
+        Err(BackendError::TypeMismatch { .. })
+    ));
+    assert!(matches!(
+        b.exclusive_scan(k, short, 10),
+        Err(BackendError::LengthMismatch { .. })
+    ));
+    assert!(matches!(
+        b.exclusive_scan(k, p, 11),
+        Err(BackendError::LengthMismatch { .. })
+    ));
+    assert_eq!(
+        b.exclusive_scan(BufferId(999), p, 1),
+        Err(BackendError::UnknownBuffer(BufferId(999)))
+    );
     // The device is still usable.
     b.upload(k, &HostData::U32((0..10).rev().collect())).unwrap();
     b.sort_by_key(k, p, 10, 4).unwrap();
@@ -249,7 +288,10 @@ fn gpu_sort_and_scan_timing_1m() {
             let _ = b.exclusive_scan(c, o, 1).unwrap();
             best = best.min(t.elapsed().as_secs_f64());
         }
-        println!("adasph gpu sort_by_key: n = {n}, key_bits = {key_bits}: {:.1} ms (best of {reps}) on {device}", best * 1e3);
+        println!(
+            "adasph gpu sort_by_key: n = {n}, key_bits = {key_bits}: {:.1} ms (best of {reps}) on {device}",
+            best * 1e3
+        );
     }
     let (wk, wp) = reference_sort(&keys, 24);
     assert_eq!(download_u32(b.as_mut(), k), wk);
@@ -261,6 +303,9 @@ fn gpu_sort_and_scan_timing_1m() {
         total = b.exclusive_scan(c, o, n).unwrap();
         best = best.min(t.elapsed().as_secs_f64());
     }
-    println!("adasph gpu exclusive_scan: n = {n}: {:.1} ms (best of 5, includes the total's readback) on {device}", best * 1e3);
+    println!(
+        "adasph gpu exclusive_scan: n = {n}: {:.1} ms (best of 5, includes the total's readback) on {device}",
+        best * 1e3
+    );
     assert_eq!(total, counts.iter().sum::<u32>());
 }

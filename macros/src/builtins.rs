@@ -36,8 +36,29 @@ pub fn lookup(name: &str) -> Option<Builtin> {
 /// Names that look like built-ins of other shading languages or of Rust; calling them is
 /// reported as an unknown built-in instead of being taken for a `#[func]` helper.
 pub const NOT_BUILTINS: &[&str] = &[
-    "sin", "cos", "tan", "log", "ln", "pow", "cross", "mix", "lerp", "atan2", "acos", "asin", "sign", "round",
-    "ceil", "fract", "distance", "reflect", "println", "print", "neighbours", "neighbors", "neighbors_in",
+    "sin",
+    "cos",
+    "tan",
+    "log",
+    "ln",
+    "pow",
+    "cross",
+    "mix",
+    "lerp",
+    "atan2",
+    "acos",
+    "asin",
+    "sign",
+    "round",
+    "ceil",
+    "fract",
+    "distance",
+    "reflect",
+    "println",
+    "print",
+    "neighbours",
+    "neighbors",
+    "neighbors_in",
 ];
 
 pub fn name(b: Builtin) -> &'static str {

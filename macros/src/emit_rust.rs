@@ -348,7 +348,12 @@ impl RustEmitter<'_> {
 }
 
 /// The generated CPU function pair of a kernel.
-pub fn kernel_cpu(k: &Kernel, rt: &TokenStream, cpu_name: &syn::Ident, body_name: &syn::Ident) -> syn::Result<TokenStream> {
+pub fn kernel_cpu(
+    k: &Kernel,
+    rt: &TokenStream,
+    cpu_name: &syn::Ident,
+    body_name: &syn::Ident,
+) -> syn::Result<TokenStream> {
     let em = RustEmitter {
         rt,
         params: &k.params,
@@ -382,7 +387,11 @@ pub fn kernel_cpu(k: &Kernel, rt: &TokenStream, cpu_name: &syn::Ident, body_name
                 let out = out_ident(p);
                 bind.push(quote!(let #col = __ctx.#getter(#idx);));
                 outs.push(quote!(#col));
-                let init = if p.kind == Kind::Out { em.zero(p.ty) } else { quote!(#col.get(i)) };
+                let init = if p.kind == Kind::Out {
+                    em.zero(p.ty)
+                } else {
+                    quote!(#col.get(i))
+                };
                 let t = em.ty(p.ty);
                 out_init.push(quote!(let mut #out: #t = #init;));
                 out_vals.push(quote!(#out));
@@ -391,7 +400,10 @@ pub fn kernel_cpu(k: &Kernel, rt: &TokenStream, cpu_name: &syn::Ident, body_name
         }
     }
     if outs.len() > 8 {
-        return Err(syn::Error::new(k.name.span(), "a kernel can write at most 8 per-particle fields"));
+        return Err(syn::Error::new(
+            k.name.span(),
+            "a kernel can write at most 8 per-particle fields",
+        ));
     }
     for s in 0..k.neighbor_sets.len() {
         let nb = format_ident!("__nb{}", s);

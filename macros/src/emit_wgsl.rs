@@ -60,7 +60,11 @@ impl<'a> WgslEmitter<'a> {
     pub fn local_name(&self, id: LocalId) -> String {
         let name = self.locals[id].name.to_string();
         let unique = self.locals.iter().filter(|l| l.name == name).count() == 1;
-        if unique { format!("v_{name}") } else { format!("v_{name}_{id}") }
+        if unique {
+            format!("v_{name}")
+        } else {
+            format!("v_{name}_{id}")
+        }
     }
 
     pub fn line(&mut self, s: &str) {
@@ -256,10 +260,22 @@ pub fn func_wgsl(f: &Func) -> String {
     let args: Vec<String> = f
         .args
         .iter()
-        .map(|id| format!("{}: {}", em.local_name(*id), wgsl_type(f.locals[*id].ty).expect("arg type")))
+        .map(|id| {
+            format!(
+                "{}: {}",
+                em.local_name(*id),
+                wgsl_type(f.locals[*id].ty).expect("arg type")
+            )
+        })
         .collect();
     let mut s = String::new();
-    let _ = writeln!(s, "fn fn_{}({}) -> {} {{", f.name, args.join(", "), wgsl_type(f.ret).expect("ret"));
+    let _ = writeln!(
+        s,
+        "fn fn_{}({}) -> {} {{",
+        f.name,
+        args.join(", "),
+        wgsl_type(f.ret).expect("ret")
+    );
     em.stmts(&f.body);
     let t = em.expr(&f.tail);
     em.line(&format!("return {t};"));

@@ -31,7 +31,9 @@ pub fn func(attr: TokenStream, item: TokenStream) -> TokenStream {
     let f = syn::parse_macro_input!(item as syn::ItemFn);
     if !attr.is_empty() {
         let a: Tokens = attr.into();
-        return syn::Error::new_spanned(a, "`#[func]` takes no options").to_compile_error().into();
+        return syn::Error::new_spanned(a, "`#[func]` takes no options")
+            .to_compile_error()
+            .into();
     }
     match func_impl(&f) {
         Ok(t) => t.into(),

@@ -108,12 +108,18 @@ impl Body {
                     }
                 }
                 syn::Stmt::Item(item) => {
-                    return err(item.span(), format!("items are not supported in a kernel body: `{}`", tokens_of(item)));
+                    return err(
+                        item.span(),
+                        format!("items are not supported in a kernel body: `{}`", tokens_of(item)),
+                    );
                 }
                 syn::Stmt::Macro(m) => {
                     return err(
                         m.span(),
-                        format!("macros are not supported in a kernel body: `{}!`", tokens_of(&m.mac.path)),
+                        format!(
+                            "macros are not supported in a kernel body: `{}!`",
+                            tokens_of(&m.mac.path)
+                        ),
                     );
                 }
             }
@@ -130,10 +136,18 @@ impl Body {
             syn::Pat::Ident(p) => (p.ident.clone(), p.mutability.is_some(), None),
             syn::Pat::Type(pt) => match &*pt.pat {
                 syn::Pat::Ident(p) => (p.ident.clone(), p.mutability.is_some(), Some(local_type(&pt.ty)?)),
-                other => return err(other.span(), format!("unsupported pattern `{}`: bind one name", tokens_of(other))),
+                other => {
+                    return err(
+                        other.span(),
+                        format!("unsupported pattern `{}`: bind one name", tokens_of(other)),
+                    );
+                }
             },
             other => {
-                return err(other.span(), format!("unsupported pattern `{}`: bind one name", tokens_of(other)));
+                return err(
+                    other.span(),
+                    format!("unsupported pattern `{}`: bind one name", tokens_of(other)),
+                );
             }
         };
         if let syn::Pat::Ident(p) = &local.pat
@@ -203,7 +217,10 @@ impl Body {
             syn::Expr::Block(b) => err(b.span(), "nested blocks are not supported; use `if` or a loop"),
             other => err(
                 other.span(),
-                format!("expression `{}` has no effect here: a statement must assign, branch or loop", tokens_of(other)),
+                format!(
+                    "expression `{}` has no effect here: a statement must assign, branch or loop",
+                    tokens_of(other)
+                ),
             ),
         }
     }
@@ -241,7 +258,11 @@ impl Body {
                         format!(
                             "cannot assign to `{name}`: it is a `{}` parameter{}",
                             p.kind.name(),
-                            if p.kind == Kind::Param { "" } else { "; write an element, e.g. `name[i] = ...`" }
+                            if p.kind == Kind::Param {
+                                ""
+                            } else {
+                                "; write an element, e.g. `name[i] = ...`"
+                            }
                         ),
                     );
                 }
@@ -335,15 +356,28 @@ impl Body {
             }
             Some(op) => {
                 if target.is_known() && value.ty == Ty::FlexInt {
-                    let want = if matches!(op, BinOp::Mul | BinOp::Div) && target == Ty::Vec { Ty::Real } else { target };
-                    let want = if matches!(op, BinOp::Shl | BinOp::Shr) { Ty::U32 } else { want };
+                    let want = if matches!(op, BinOp::Mul | BinOp::Div) && target == Ty::Vec {
+                        Ty::Real
+                    } else {
+                        target
+                    };
+                    let want = if matches!(op, BinOp::Shl | BinOp::Shr) {
+                        Ty::U32
+                    } else {
+                        want
+                    };
                     self.coerce(value, want)?;
                 }
                 let result = binary_type(op, target, value.ty, span)?;
                 if target.is_known() && result.is_known() && result != target {
                     return err(
                         span,
-                        format!("`{}=` would change the type from `{}` to `{}`", op.symbol(), target.name(), result.name()),
+                        format!(
+                            "`{}=` would change the type from `{}` to `{}`",
+                            op.symbol(),
+                            target.name(),
+                            result.name()
+                        ),
                     );
                 }
                 Ok(if target.is_known() { target } else { result })
@@ -372,7 +406,12 @@ impl Body {
         }
         let var = match &*f.pat {
             syn::Pat::Ident(p) if p.mutability.is_none() && p.by_ref.is_none() => p.ident.clone(),
-            other => return err(other.span(), format!("unsupported loop pattern `{}`: bind one name", tokens_of(other))),
+            other => {
+                return err(
+                    other.span(),
+                    format!("unsupported loop pattern `{}`: bind one name", tokens_of(other)),
+                );
+            }
         };
         match strip_paren(&f.expr) {
             syn::Expr::Call(call) => {
@@ -383,17 +422,30 @@ impl Body {
                 let set = match fname.as_deref() {
                     Some("neighbors") | Some("neighbours") => {
                         if !call.args.is_empty() {
-                            return err(call.args.span(), "`neighbors()` takes no arguments; use `neighbors_in(Set)` for another particle set");
+                            return err(
+                                call.args.span(),
+                                "`neighbors()` takes no arguments; use `neighbors_in(Set)` for another particle set",
+                            );
                         }
                         None
                     }
                     Some("neighbors_in") | Some("neighbours_in") => {
                         if call.args.len() != 1 {
-                            return err(call.span(), "`neighbors_in` takes one argument: the particle set, e.g. `neighbors_in(Boundary)`");
+                            return err(
+                                call.span(),
+                                "`neighbors_in` takes one argument: the particle set, e.g. `neighbors_in(Boundary)`",
+                            );
                         }
                         match &call.args[0] {
-                            syn::Expr::Path(p) if p.path.get_ident().is_some() => Some(p.path.get_ident().expect("checked").clone()),
-                            other => return err(other.span(), format!("expected the name of a particle set, found `{}`", tokens_of(other))),
+                            syn::Expr::Path(p) if p.path.get_ident().is_some() => {
+                                Some(p.path.get_ident().expect("checked").clone())
+                            }
+                            other => {
+                                return err(
+                                    other.span(),
+                                    format!("expected the name of a particle set, found `{}`", tokens_of(other)),
+                                );
+                            }
                         }
                     }
                     _ => {
@@ -444,7 +496,14 @@ impl Body {
                     (Ty::FlexInt, Ty::FlexInt) => Ty::U32,
                     (a, b) => {
                         let bad = if a.is_int() { &end } else { &start };
-                        return err(bad.span, format!("loop bounds must be `u32` or `i32`, found `{}` and `{}`", a.name(), b.name()));
+                        return err(
+                            bad.span,
+                            format!(
+                                "loop bounds must be `u32` or `i32`, found `{}` and `{}`",
+                                a.name(),
+                                b.name()
+                            ),
+                        );
                     }
                 };
                 self.coerce(&mut start, ty)?;
@@ -465,7 +524,10 @@ impl Body {
             }
             other => err(
                 other.span(),
-                format!("unsupported loop over `{}`: iterate `neighbors()`, `neighbors_in(Set)` or a range `a..b`", tokens_of(other)),
+                format!(
+                    "unsupported loop over `{}`: iterate `neighbors()`, `neighbors_in(Set)` or a range `a..b`",
+                    tokens_of(other)
+                ),
             ),
         }
     }
@@ -479,16 +541,28 @@ impl Body {
                 let name = ident.to_string();
                 if let Some(k) = self.param_index(&name) {
                     if self.params[k].kind == Kind::Param {
-                        return err(ident.span(), format!("`{name}` is a `Param` (one value), it cannot be indexed"));
+                        return err(
+                            ident.span(),
+                            format!("`{name}` is a `Param` (one value), it cannot be indexed"),
+                        );
                     }
                     return Ok((k, ident.span()));
                 }
                 if self.lookup_local(&name).is_some() {
-                    return err(ident.span(), format!("`{name}` is a local variable, it cannot be indexed"));
+                    return err(
+                        ident.span(),
+                        format!("`{name}` is a local variable, it cannot be indexed"),
+                    );
                 }
-                err(ident.span(), format!("cannot find field `{name}` among the kernel's parameters"))
+                err(
+                    ident.span(),
+                    format!("cannot find field `{name}` among the kernel's parameters"),
+                )
             }
-            other => err(other.span(), format!("only parameters can be indexed, not `{}`", tokens_of(other))),
+            other => err(
+                other.span(),
+                format!("only parameters can be indexed, not `{}`", tokens_of(other)),
+            ),
         }
     }
 
@@ -526,7 +600,10 @@ impl Body {
                 );
             }
             Kind::Scatter => {
-                return err(name_span, format!("`{name}` is a `Scatter` array: it can be written but not read"));
+                return err(
+                    name_span,
+                    format!("`{name}` is a `Scatter` array: it can be written but not read"),
+                );
             }
             _ => {}
         }
@@ -557,7 +634,9 @@ impl Body {
         {
             return err(
                 ix.index.span(),
-                format!("`{name}` belongs to set `{tag}`: index it with a neighbour from `neighbors_in({tag})`, not `i`"),
+                format!(
+                    "`{name}` belongs to set `{tag}`: index it with a neighbour from `neighbors_in({tag})`, not `i`"
+                ),
             );
         }
         let mut index = self.expr(&ix.index)?;
@@ -605,7 +684,10 @@ impl Body {
                             if inner.ty == Ty::FlexInt {
                                 self.coerce(&mut inner, Ty::U32)?;
                             } else {
-                                return err(span, format!("`!` needs a `bool` or an integer, found `{}`", inner.ty.name()));
+                                return err(
+                                    span,
+                                    format!("`!` needs a `bool` or an integer, found `{}`", inner.ty.name()),
+                                );
                             }
                         }
                         (UnOp::Not, inner.ty)
@@ -648,7 +730,10 @@ impl Body {
             syn::Expr::Cast(c) => {
                 let to = local_type(&c.ty)?;
                 if !matches!(to, Ty::Real | Ty::U32 | Ty::I32) {
-                    return err(c.ty.span(), format!("cannot cast to `{}`: only `Real`, `u32` and `i32`", to.name()));
+                    return err(
+                        c.ty.span(),
+                        format!("cannot cast to `{}`: only `Real`, `u32` and `i32`", to.name()),
+                    );
                 }
                 let mut inner = self.expr(&c.expr)?;
                 if inner.ty == Ty::FlexInt {
@@ -656,7 +741,10 @@ impl Body {
                     self.coerce(&mut inner, t)?;
                 }
                 if matches!(inner.ty, Ty::Vec | Ty::Bool) {
-                    return err(c.expr.span(), format!("cannot cast a `{}` to `{}`", inner.ty.name(), to.name()));
+                    return err(
+                        c.expr.span(),
+                        format!("cannot cast a `{}` to `{}`", inner.ty.name(), to.name()),
+                    );
                 }
                 Ok(Expr {
                     kind: ExprKind::Cast(Box::new(inner), to),
@@ -666,11 +754,17 @@ impl Body {
             }
             syn::Expr::MethodCall(m) => err(
                 m.method.span(),
-                format!("method calls are not supported: `.{}()`; call a built-in function instead, e.g. `length(v)`", m.method),
+                format!(
+                    "method calls are not supported: `.{}()`; call a built-in function instead, e.g. `length(v)`",
+                    m.method
+                ),
             ),
             syn::Expr::Field(f) => err(
                 f.span(),
-                format!("field access `{}` is not supported; use `component(v, k)`", tokens_of(f)),
+                format!(
+                    "field access `{}` is not supported; use `component(v, k)`",
+                    tokens_of(f)
+                ),
             ),
             syn::Expr::If(i) => err(
                 i.if_token.span(),
@@ -678,21 +772,33 @@ impl Body {
             ),
             syn::Expr::Reference(r) => err(r.span(), "references `&` are not supported in kernels"),
             syn::Expr::Closure(c) => err(c.span(), "closures are not supported in kernels"),
-            syn::Expr::Macro(m) => err(m.span(), format!("macros are not supported in kernels: `{}!`", tokens_of(&m.mac.path))),
+            syn::Expr::Macro(m) => err(
+                m.span(),
+                format!("macros are not supported in kernels: `{}!`", tokens_of(&m.mac.path)),
+            ),
             syn::Expr::Tuple(t) => err(t.span(), "tuples are not supported in kernels"),
             syn::Expr::Array(a) => err(a.span(), "array literals are not supported in kernels"),
             syn::Expr::Struct(s) => err(s.span(), "struct literals are not supported in kernels"),
             syn::Expr::Range(r) => err(r.span(), "ranges are only allowed as the bounds of a `for` loop"),
             syn::Expr::Block(b) => err(b.span(), "block expressions are not supported in kernels"),
             syn::Expr::Unsafe(u) => err(u.span(), "`unsafe` is not supported in kernels"),
-            other => err(other.span(), format!("unsupported expression `{}` in a kernel", tokens_of(other))),
+            other => err(
+                other.span(),
+                format!("unsupported expression `{}` in a kernel", tokens_of(other)),
+            ),
         }
     }
 
     fn path_expr(&mut self, p: &syn::ExprPath) -> Result<Expr> {
         let span = p.span();
         let Some(ident) = p.path.get_ident() else {
-            return err(span, format!("unsupported path `{}`; paths are only allowed for `#[func]` calls", tokens_of(p)));
+            return err(
+                span,
+                format!(
+                    "unsupported path `{}`; paths are only allowed for `#[func]` calls",
+                    tokens_of(p)
+                ),
+            );
         };
         let name = ident.to_string();
         if let Some(id) = self.lookup_local(&name) {
@@ -707,7 +813,10 @@ impl Body {
             if prm.kind != Kind::Param {
                 return err(
                     span,
-                    format!("`{name}` is a per-particle `{}`: index it, e.g. `{name}[i]`", prm.kind.name()),
+                    format!(
+                        "`{name}` is a per-particle `{}`: index it, e.g. `{name}[i]`",
+                        prm.kind.name()
+                    ),
                 );
             }
             return Ok(Expr {
@@ -733,7 +842,10 @@ impl Body {
                 ty: Ty::U32,
                 span,
             }),
-            _ => err(span, format!("cannot find `{name}`: not a local variable, a parameter, `i`, `PI` or `DIM`")),
+            _ => err(
+                span,
+                format!("cannot find `{name}`: not a local variable, a parameter, `i`, `PI` or `DIM`"),
+            ),
         }
     }
 
@@ -784,12 +896,19 @@ impl Body {
         if args.len() != want {
             return err(
                 func.span(),
-                format!("built-in `{name}` takes {want} argument{}, {} given", if want == 1 { "" } else { "s" }, args.len()),
+                format!(
+                    "built-in `{name}` takes {want} argument{}, {} given",
+                    if want == 1 { "" } else { "s" },
+                    args.len()
+                ),
             );
         }
         if matches!(b, Builtin::Sdf | Builtin::SdfGrad) {
             if !self.in_kernel {
-                return err(func.span(), format!("`{name}` needs the scene's boundary and is only available in a `#[kernel]`"));
+                return err(
+                    func.span(),
+                    format!("`{name}` needs the scene's boundary and is only available in a `#[kernel]`"),
+                );
             }
             self.uses_sdf = true;
         }
@@ -798,18 +917,30 @@ impl Body {
         }
         let types = builtins::arg_types(b);
         // Numeric-generic arguments: find the common type first.
-        let generic: Vec<usize> = types.iter().enumerate().filter(|(_, t)| t.is_none()).map(|(k, _)| k).collect();
-        let common = generic
+        let generic: Vec<usize> = types
             .iter()
-            .map(|&k| args[k].ty)
-            .find(|t| t.is_known())
-            .unwrap_or(if generic.iter().any(|&k| args[k].ty == Ty::Unknown) { Ty::Unknown } else { Ty::FlexInt });
+            .enumerate()
+            .filter(|(_, t)| t.is_none())
+            .map(|(k, _)| k)
+            .collect();
+        let common = generic.iter().map(|&k| args[k].ty).find(|t| t.is_known()).unwrap_or(
+            if generic.iter().any(|&k| args[k].ty == Ty::Unknown) {
+                Ty::Unknown
+            } else {
+                Ty::FlexInt
+            },
+        );
         for (k, t) in types.iter().enumerate() {
             match t {
                 Some(t) => self.coerce(&mut args[k], *t).map_err(|_| {
                     Error::new(
                         args[k].span,
-                        format!("argument {} of `{name}` must be `{}`, found `{}`", k + 1, t.name(), args[k].ty.name()),
+                        format!(
+                            "argument {} of `{name}` must be `{}`, found `{}`",
+                            k + 1,
+                            t.name(),
+                            args[k].ty.name()
+                        ),
                     )
                 })?,
                 None => {
@@ -817,12 +948,19 @@ impl Body {
                         self.coerce(&mut args[k], common).map_err(|_| {
                             Error::new(
                                 args[k].span,
-                                format!("arguments of `{name}` must have one type: `{}` and `{}`", common.name(), args[k].ty.name()),
+                                format!(
+                                    "arguments of `{name}` must have one type: `{}` and `{}`",
+                                    common.name(),
+                                    args[k].ty.name()
+                                ),
                             )
                         })?;
                     }
                     if !builtins::accepts_numeric(b, args[k].ty) {
-                        return err(args[k].span, format!("`{name}` does not accept a `{}`", args[k].ty.name()));
+                        return err(
+                            args[k].span,
+                            format!("`{name}` does not accept a `{}`", args[k].ty.name()),
+                        );
                     }
                 }
             }
@@ -892,7 +1030,10 @@ impl Body {
 }
 
 fn is_statement_expr(e: &syn::Expr) -> bool {
-    matches!(e, syn::Expr::If(_) | syn::Expr::ForLoop(_) | syn::Expr::While(_) | syn::Expr::Loop(_) | syn::Expr::Block(_))
+    matches!(
+        e,
+        syn::Expr::If(_) | syn::Expr::ForLoop(_) | syn::Expr::While(_) | syn::Expr::Loop(_) | syn::Expr::Block(_)
+    )
 }
 
 fn strip_paren(e: &syn::Expr) -> &syn::Expr {
@@ -933,7 +1074,12 @@ fn lit_expr(lit: &syn::Lit, span: Span) -> Result<Expr> {
                 "u32" => Ty::U32,
                 "i32" => Ty::I32,
                 "f32" | "f64" => Ty::Real,
-                s => return err(span, format!("unsupported integer type `{s}`: kernels use `u32` and `i32`")),
+                s => {
+                    return err(
+                        span,
+                        format!("unsupported integer type `{s}`: kernels use `u32` and `i32`"),
+                    );
+                }
             };
             if (ty == Ty::U32 && v > u32::MAX as u64) || (ty == Ty::I32 && v > i32::MAX as u64 + 1) {
                 return err(span, format!("literal `{v}` does not fit `{}`", ty.name()));
@@ -1008,7 +1154,12 @@ pub fn binary_type(op: BinOp, l: Ty, r: Ty, span: Span) -> Result<Ty> {
     let bad = || {
         err(
             span,
-            format!("operator `{}` is not defined for `{}` and `{}`", op.symbol(), l.name(), r.name()),
+            format!(
+                "operator `{}` is not defined for `{}` and `{}`",
+                op.symbol(),
+                l.name(),
+                r.name()
+            ),
         )
     };
     if l == Unknown || r == Unknown {
@@ -1077,12 +1228,21 @@ fn local_type(t: &syn::Type) -> Result<Ty> {
             "i32" => return Ok(Ty::I32),
             "bool" => return Ok(Ty::Bool),
             "f32" | "f64" => {
-                return err(t.span(), format!("use `Real` instead of `{ident}`: the backend chooses the precision"));
+                return err(
+                    t.span(),
+                    format!("use `Real` instead of `{ident}`: the backend chooses the precision"),
+                );
             }
             _ => {}
         }
     }
-    err(t.span(), format!("unsupported type `{}`: kernels use `Real`, `Vec`, `u32`, `i32` and `bool`", tokens_of(t)))
+    err(
+        t.span(),
+        format!(
+            "unsupported type `{}`: kernels use `Real`, `Vec`, `u32`, `i32` and `bool`",
+            tokens_of(t)
+        ),
+    )
 }
 
 fn element_type(t: &syn::Type) -> Result<Ty> {
@@ -1101,17 +1261,28 @@ fn param_of(arg: &syn::FnArg) -> Result<Param> {
     let name = match &*pt.pat {
         syn::Pat::Ident(p) if p.by_ref.is_none() && p.subpat.is_none() => {
             if p.mutability.is_some() {
-                return err(p.mutability.span(), "kernel parameters cannot be `mut`: use `Out<..>` or `InOut<..>`");
+                return err(
+                    p.mutability.span(),
+                    "kernel parameters cannot be `mut`: use `Out<..>` or `InOut<..>`",
+                );
             }
             p.ident.clone()
         }
-        other => return err(other.span(), format!("unsupported parameter pattern `{}`", tokens_of(other))),
+        other => {
+            return err(
+                other.span(),
+                format!("unsupported parameter pattern `{}`", tokens_of(other)),
+            );
+        }
     };
     if name == "i" {
         return err(name.span(), "`i` is the particle index and cannot name a parameter");
     }
     let syn::Type::Path(tp) = &*pt.ty else {
-        return err(pt.ty.span(), format!("unsupported parameter type `{}`", tokens_of(&pt.ty)));
+        return err(
+            pt.ty.span(),
+            format!("unsupported parameter type `{}`", tokens_of(&pt.ty)),
+        );
     };
     let seg = tp.path.segments.last().expect("a path has a segment");
     let kind = match seg.ident.to_string().as_str() {
@@ -1129,7 +1300,10 @@ fn param_of(arg: &syn::FnArg) -> Result<Param> {
         }
     };
     let syn::PathArguments::AngleBracketed(ab) = &seg.arguments else {
-        return err(seg.span(), format!("`{}` needs an element type, e.g. `{}<Real>`", kind.name(), kind.name()));
+        return err(
+            seg.span(),
+            format!("`{}` needs an element type, e.g. `{}<Real>`", kind.name(), kind.name()),
+        );
     };
     let mut targs = ab.args.iter();
     let ty = match targs.next() {
@@ -1139,19 +1313,35 @@ fn param_of(arg: &syn::FnArg) -> Result<Param> {
     };
     let set = match targs.next() {
         None => None,
-        Some(syn::GenericArgument::Type(syn::Type::Path(sp))) if sp.path.get_ident().is_some() && kind == Kind::Field => {
+        Some(syn::GenericArgument::Type(syn::Type::Path(sp)))
+            if sp.path.get_ident().is_some() && kind == Kind::Field =>
+        {
             Some(sp.path.get_ident().expect("checked").clone())
         }
         Some(other) if kind != Kind::Field => {
-            return err(other.span(), format!("only `Field` can belong to another particle set, not `{}`", kind.name()));
+            return err(
+                other.span(),
+                format!("only `Field` can belong to another particle set, not `{}`", kind.name()),
+            );
         }
-        Some(other) => return err(other.span(), "expected the name of a particle set, e.g. `Field<Vec, Boundary>`"),
+        Some(other) => {
+            return err(
+                other.span(),
+                "expected the name of a particle set, e.g. `Field<Vec, Boundary>`",
+            );
+        }
     };
     if let Some(extra) = targs.next() {
         return err(extra.span(), "too many type arguments");
     }
     if kind == Kind::Scatter && !matches!(ty, Ty::U32 | Ty::I32) {
-        return err(ab.span(), format!("`Scatter<{}>` is not supported: scatter arrays hold `u32` or `i32`", ty.name()));
+        return err(
+            ab.span(),
+            format!(
+                "`Scatter<{}>` is not supported: scatter arrays hold `u32` or `i32`",
+                ty.name()
+            ),
+        );
     }
     Ok(Param {
         name,
@@ -1175,7 +1365,10 @@ fn check_signature(sig: &syn::Signature, what: &str) -> Result<()> {
         return err(u.span(), format!("a {what} cannot be `unsafe`"));
     }
     if !sig.generics.params.is_empty() {
-        return err(sig.generics.span(), format!("a {what} cannot be generic: the backends instantiate it"));
+        return err(
+            sig.generics.span(),
+            format!("a {what} cannot be generic: the backends instantiate it"),
+        );
     }
     if let Some(v) = &sig.variadic {
         return err(v.span(), "variadic arguments are not supported");
@@ -1189,13 +1382,24 @@ pub fn parse_reduce(attr: proc_macro2::TokenStream) -> Result<Option<ReduceOp>> 
     }
     let nv: syn::MetaNameValue = syn::parse2(attr)?;
     if !nv.path.is_ident("reduce") {
-        return err(nv.path.span(), format!("unknown kernel option `{}`: the only option is `reduce = sum | max | min`", tokens_of(&nv.path)));
+        return err(
+            nv.path.span(),
+            format!(
+                "unknown kernel option `{}`: the only option is `reduce = sum | max | min`",
+                tokens_of(&nv.path)
+            ),
+        );
     }
     let op = match &nv.value {
         syn::Expr::Path(p) if p.path.is_ident("sum") => ReduceOp::Sum,
         syn::Expr::Path(p) if p.path.is_ident("max") => ReduceOp::Max,
         syn::Expr::Path(p) if p.path.is_ident("min") => ReduceOp::Min,
-        other => return err(other.span(), format!("unknown reduction `{}`: use sum, max or min", tokens_of(other))),
+        other => {
+            return err(
+                other.span(),
+                format!("unknown reduction `{}`: use sum, max or min", tokens_of(other)),
+            );
+        }
     };
     Ok(Some(op))
 }
@@ -1221,7 +1425,12 @@ pub fn parse_kernel(reduce: Option<ReduceOp>, f: &syn::ItemFn) -> Result<Kernel>
             }
             Some((op, ty))
         }
-        (Some(_), None) => return err(f.sig.span(), "a `reduce` kernel returns the per-particle value: add `-> Real` (or `u32`, `i32`, `Vec`)"),
+        (Some(_), None) => {
+            return err(
+                f.sig.span(),
+                "a `reduce` kernel returns the per-particle value: add `-> Real` (or `u32`, `i32`, `Vec`)",
+            );
+        }
         (None, Some((_, span))) => {
             return err(span, "only a `#[kernel(reduce = sum | max | min)]` returns a value");
         }
@@ -1234,13 +1443,21 @@ pub fn parse_kernel(reduce: Option<ReduceOp>, f: &syn::ItemFn) -> Result<Kernel>
             body.coerce(&mut t, ty)?;
             Some(t)
         }
-        (Some(_), None) => return err(f.block.span(), "a `reduce` kernel must end with the per-particle value (no `;`)"),
+        (Some(_), None) => {
+            return err(
+                f.block.span(),
+                "a `reduce` kernel must end with the per-particle value (no `;`)",
+            );
+        }
         (None, _) => None,
     };
     if reduce.is_some()
         && let Some(p) = body.params.iter().find(|p| p.written)
     {
-        return err(p.name.span(), format!("a `reduce` kernel cannot write fields, but it writes `{}`", p.name));
+        return err(
+            p.name.span(),
+            format!("a `reduce` kernel cannot write fields, but it writes `{}`", p.name),
+        );
     }
     finish_locals(&mut body.locals);
     Ok(Kernel {
@@ -1267,7 +1484,12 @@ pub fn parse_func(f: &syn::ItemFn) -> Result<Func> {
         };
         let name = match &*pt.pat {
             syn::Pat::Ident(p) if p.by_ref.is_none() && p.subpat.is_none() && p.mutability.is_none() => p.ident.clone(),
-            other => return err(other.span(), format!("unsupported parameter pattern `{}`", tokens_of(other))),
+            other => {
+                return err(
+                    other.span(),
+                    format!("unsupported parameter pattern `{}`", tokens_of(other)),
+                );
+            }
         };
         let ty = local_type(&pt.ty)?;
         if ty == Ty::Bool {
@@ -1279,7 +1501,12 @@ pub fn parse_func(f: &syn::ItemFn) -> Result<Func> {
         args.push(body.declare(name, ty, false, None));
     }
     let ret = match &f.sig.output {
-        syn::ReturnType::Default => return err(f.sig.span(), "a `#[func]` must return a value: add `-> Real` (or `Vec`, `u32`, `i32`)"),
+        syn::ReturnType::Default => {
+            return err(
+                f.sig.span(),
+                "a `#[func]` must return a value: add `-> Real` (or `Vec`, `u32`, `i32`)",
+            );
+        }
         syn::ReturnType::Type(_, t) => element_type(t)?,
     };
     let (stmts, tail) = body.block(&f.block, true)?;

@@ -175,7 +175,9 @@ impl std::str::FromStr for BackendSelector {
 pub enum BackendError {
     #[error("unknown backend `{0}` (expected cpu, cpu-f64 or gpu)")]
     UnknownBackend(String),
-    #[error("no GPU adapter found (on a machine without a GPU install Mesa's lavapipe: apt-get install mesa-vulkan-drivers)")]
+    #[error(
+        "no GPU adapter found (on a machine without a GPU install Mesa's lavapipe: apt-get install mesa-vulkan-drivers)"
+    )]
     NoAdapter,
     #[error("GPU device error: {0}")]
     Device(String),
@@ -190,11 +192,7 @@ pub enum BackendError {
         want: ElemType,
     },
     #[error("buffer {buffer:?} has {have} elements, {want} were needed")]
-    LengthMismatch {
-        buffer: BufferId,
-        have: usize,
-        want: usize,
-    },
+    LengthMismatch { buffer: BufferId, have: usize, want: usize },
     #[error("kernel `{kernel}`: {message}")]
     BadLaunch { kernel: &'static str, message: String },
     #[error("operation not supported: {0}")]

@@ -101,22 +101,13 @@ impl FieldPlan {
     /// Add the kernels of `module` that run over this set: every `Field`, `Out` and `InOut`
     /// parameter of the kernel's own set (`set == None`) is a field of this set. Fields of
     /// other sets are added to those sets' plans with [`FieldPlan::add_foreign`].
-    pub fn add_module(
-        &mut self,
-        module: &str,
-        kernels: &[&'static KernelMeta],
-    ) -> Result<(), FieldError> {
+    pub fn add_module(&mut self, module: &str, kernels: &[&'static KernelMeta]) -> Result<(), FieldError> {
         self.add_params(module, kernels, None)
     }
 
     /// Add the fields that kernels of another set read from this set through `tag`
     /// (`Field<T, Tag>` parameters with `set == Some(tag)`).
-    pub fn add_foreign(
-        &mut self,
-        module: &str,
-        kernels: &[&'static KernelMeta],
-        tag: &str,
-    ) -> Result<(), FieldError> {
+    pub fn add_foreign(&mut self, module: &str, kernels: &[&'static KernelMeta], tag: &str) -> Result<(), FieldError> {
         self.add_params(module, kernels, Some(tag))
     }
 
@@ -130,8 +121,7 @@ impl FieldPlan {
         let mut staged: BTreeMap<&str, (ElemType, &'static str)> = BTreeMap::new();
         for k in kernels {
             for p in k.params.iter().filter(|p| is_field(p) && p.set == tag) {
-                let (first_kernel, first_type) = match (self.fields.get(p.name), staged.get(p.name))
-                {
+                let (first_kernel, first_type) = match (self.fields.get(p.name), staged.get(p.name)) {
                     (Some(f), _) => (f.declared_by.clone(), f.ty),
                     (None, Some((ty, kernel))) => (kernel.to_string(), *ty),
                     (None, None) => {
@@ -154,19 +144,16 @@ impl FieldPlan {
         push_unique(&mut self.modules, module.to_string());
         for k in kernels {
             for p in k.params.iter().filter(|p| is_field(p) && p.set == tag) {
-                let info = self
-                    .fields
-                    .entry(p.name.to_string())
-                    .or_insert_with(|| FieldInfo {
-                        name: p.name.to_string(),
-                        ty: p.ty,
-                        declared_by: k.name.to_string(),
-                        readers: Vec::new(),
-                        writers: Vec::new(),
-                        bound_by: Vec::new(),
-                        modules: Vec::new(),
-                        initialised: false,
-                    });
+                let info = self.fields.entry(p.name.to_string()).or_insert_with(|| FieldInfo {
+                    name: p.name.to_string(),
+                    ty: p.ty,
+                    declared_by: k.name.to_string(),
+                    readers: Vec::new(),
+                    writers: Vec::new(),
+                    bound_by: Vec::new(),
+                    modules: Vec::new(),
+                    initialised: false,
+                });
                 let read = reads(p);
                 let written = matches!(p.kind, ParamKind::Out | ParamKind::InOut);
                 if read {
@@ -286,8 +273,7 @@ impl FieldPlan {
             .modules
             .iter()
             .map(|m| {
-                let mine: Vec<&FieldMemory> =
-                    fields.iter().filter(|f| f.modules.contains(m)).collect();
+                let mine: Vec<&FieldMemory> = fields.iter().filter(|f| f.modules.contains(m)).collect();
                 let bpp: usize = mine.iter().map(|f| f.bytes_per_particle).sum();
                 ModuleMemory {
                     name: m.clone(),

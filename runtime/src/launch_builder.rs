@@ -15,9 +15,7 @@
 //! length) before the backend sees the launch; a missing or wrong binding is a [`BindError`]
 //! naming the kernel and the parameter.
 
-use crate::backend::{
-    Backend, BufferId, Launch, LaunchArg, NeighborBuffers, ParamValue, ReduceValue,
-};
+use crate::backend::{Backend, BufferId, Launch, LaunchArg, NeighborBuffers, ParamValue, ReduceValue};
 use crate::kernel_meta::{ElemType, KernelMeta, ParamKind, ParamMeta};
 use crate::particle_set::{ParticleSet, RuntimeError};
 
@@ -57,32 +55,20 @@ pub enum BindError {
         tag: &'static str,
     },
     #[error("kernel `{kernel}`: parameter `{param}` was not given")]
-    MissingParam {
-        kernel: &'static str,
-        param: &'static str,
-    },
+    MissingParam { kernel: &'static str, param: &'static str },
     #[error("kernel `{kernel}`: buffer for {} parameter `{param}` was not given (`.buffer(\"{param}\", ..)`)", kind_name(*kind))]
     MissingBuffer {
         kernel: &'static str,
         param: &'static str,
         kind: ParamKind,
     },
-    #[error(
-        "kernel `{kernel}`: the neighbour list of {} was not given",
-        set_label(set)
-    )]
-    MissingNeighbors {
-        kernel: &'static str,
-        set: Option<String>,
-    },
+    #[error("kernel `{kernel}`: the neighbour list of {} was not given", set_label(set))]
+    MissingNeighbors { kernel: &'static str, set: Option<String> },
     #[error(
         "kernel `{kernel}` does not iterate the neighbours of {}, but a neighbour list was given for it",
         set_label(set)
     )]
-    UnexpectedNeighbors {
-        kernel: &'static str,
-        set: Option<String>,
-    },
+    UnexpectedNeighbors { kernel: &'static str, set: Option<String> },
     #[error("kernel `{kernel}` has no parameter `{name}`")]
     UnknownParam { kernel: &'static str, name: String },
     #[error("kernel `{kernel}`: parameter `{param}` is a {} parameter and is bound with {expected}, not {given}", kind_name(*kind))]
@@ -166,10 +152,7 @@ fn bind<K: PartialEq, V>(list: &mut Vec<(K, V)>, key: K, value: V) {
     }
 }
 
-fn lookup<'a, K: PartialEq + ?Sized, V>(
-    list: &'a [(impl std::borrow::Borrow<K>, V)],
-    key: &K,
-) -> Option<&'a V> {
+fn lookup<'a, K: PartialEq + ?Sized, V>(list: &'a [(impl std::borrow::Borrow<K>, V)], key: &K) -> Option<&'a V> {
     list.iter().find(|(k, _)| k.borrow() == key).map(|(_, v)| v)
 }
 
@@ -254,11 +237,10 @@ impl<'s> KernelLaunch<'s> {
         let mut neighbors = Vec::with_capacity(k.neighbor_sets.len());
         for tag in k.neighbor_sets {
             let key = tag.map(str::to_string);
-            let lists =
-                *lookup(&self.neighbors, &key).ok_or_else(|| BindError::MissingNeighbors {
-                    kernel: k.name,
-                    set: key.clone(),
-                })?;
+            let lists = *lookup(&self.neighbors, &key).ok_or_else(|| BindError::MissingNeighbors {
+                kernel: k.name,
+                set: key.clone(),
+            })?;
             // The offsets of particle i are offsets[i] and offsets[i + 1].
             self.check_neighbor_part(backend, &key, "offsets", lists.offsets, n + 1)?;
             self.check_neighbor_part(backend, &key, "list", lists.list, 0)?;
@@ -313,11 +295,7 @@ impl<'s> KernelLaunch<'s> {
             }
         }
         for (tag, _) in &self.neighbors {
-            if !k
-                .neighbor_sets
-                .iter()
-                .any(|s| s.map(str::to_string) == *tag)
-            {
+            if !k.neighbor_sets.iter().any(|s| s.map(str::to_string) == *tag) {
                 return Err(BindError::UnexpectedNeighbors {
                     kernel: k.name,
                     set: tag.clone(),
@@ -327,18 +305,10 @@ impl<'s> KernelLaunch<'s> {
         Ok(())
     }
 
-    fn resolve_param(
-        &self,
-        backend: &dyn Backend,
-        p: &ParamMeta,
-        n: usize,
-    ) -> Result<LaunchArg, RuntimeError> {
+    fn resolve_param(&self, backend: &dyn Backend, p: &ParamMeta, n: usize) -> Result<LaunchArg, RuntimeError> {
         let kernel = self.err();
         if p.kind == ParamKind::Param {
-            let v = *lookup(&self.values, p.name).ok_or(BindError::MissingParam {
-                kernel,
-                param: p.name,
-            })?;
+            let v = *lookup(&self.values, p.name).ok_or(BindError::MissingParam { kernel, param: p.name })?;
             if v.elem_type() != p.ty {
                 return Err(BindError::ValueType {
                     kernel,

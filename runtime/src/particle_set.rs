@@ -28,9 +28,7 @@ pub enum RuntimeError {
         have: ElemType,
         given: ElemType,
     },
-    #[error(
-        "particle set `{set}`: field `{field}` has {want} particles, data for {have} was given"
-    )]
+    #[error("particle set `{set}`: field `{field}` has {want} particles, data for {have} was given")]
     FieldLength {
         set: String,
         field: String,
@@ -46,14 +44,8 @@ pub enum RuntimeError {
         values: usize,
         dim: u32,
     },
-    #[error(
-        "particle set `{set}`: the permutation {buffer:?} must be a u32 buffer of at least {want} elements"
-    )]
-    BadPermutation {
-        set: String,
-        buffer: BufferId,
-        want: usize,
-    },
+    #[error("particle set `{set}`: the permutation {buffer:?} must be a u32 buffer of at least {want} elements")]
+    BadPermutation { set: String, buffer: BufferId, want: usize },
 }
 
 /// A named set of `len` particles: exactly the fields of its [`FieldPlan`], one buffer each.
@@ -70,11 +62,7 @@ pub struct ParticleSet {
 impl ParticleSet {
     /// Allocate every field of `plan` (and nothing else) for `len` particles, zero-filled.
     /// On an error the buffers allocated so far are freed again.
-    pub fn allocate(
-        backend: &mut dyn Backend,
-        plan: &FieldPlan,
-        len: usize,
-    ) -> Result<Self, RuntimeError> {
+    pub fn allocate(backend: &mut dyn Backend, plan: &FieldPlan, len: usize) -> Result<Self, RuntimeError> {
         let mut set = ParticleSet {
             name: plan.set_name().to_string(),
             len,
@@ -125,28 +113,18 @@ impl ParticleSet {
 
     /// `(name, type, buffer)` of every field, sorted by name.
     pub fn fields(&self) -> impl Iterator<Item = (&str, ElemType, BufferId)> {
-        self.fields
-            .iter()
-            .map(|(n, (ty, id))| (n.as_str(), *ty, *id))
+        self.fields.iter().map(|(n, (ty, id))| (n.as_str(), *ty, *id))
     }
 
     fn entry(&self, name: &str) -> Result<(ElemType, BufferId), RuntimeError> {
-        self.fields
-            .get(name)
-            .copied()
-            .ok_or_else(|| RuntimeError::NoSuchField {
-                set: self.name.clone(),
-                field: name.to_string(),
-            })
+        self.fields.get(name).copied().ok_or_else(|| RuntimeError::NoSuchField {
+            set: self.name.clone(),
+            field: name.to_string(),
+        })
     }
 
     /// Replace the whole column `name` (type and particle count must match).
-    pub fn upload(
-        &self,
-        backend: &mut dyn Backend,
-        name: &str,
-        data: &HostData,
-    ) -> Result<(), RuntimeError> {
+    pub fn upload(&self, backend: &mut dyn Backend, name: &str, data: &HostData) -> Result<(), RuntimeError> {
         let (ty, id) = self.entry(name)?;
         if data.elem_type() != ty {
             return Err(RuntimeError::FieldType {
@@ -179,22 +157,13 @@ impl ParticleSet {
         Ok(())
     }
 
-    pub fn download(
-        &self,
-        backend: &mut dyn Backend,
-        name: &str,
-    ) -> Result<HostData, RuntimeError> {
+    pub fn download(&self, backend: &mut dyn Backend, name: &str) -> Result<HostData, RuntimeError> {
         let (_, id) = self.entry(name)?;
         Ok(backend.download(id)?)
     }
 
     /// Set every particle's value of `name` to `value`.
-    pub fn fill(
-        &self,
-        backend: &mut dyn Backend,
-        name: &str,
-        value: ParamValue,
-    ) -> Result<(), RuntimeError> {
+    pub fn fill(&self, backend: &mut dyn Backend, name: &str, value: ParamValue) -> Result<(), RuntimeError> {
         let (ty, id) = self.entry(name)?;
         if value.elem_type() != ty {
             return Err(RuntimeError::FieldType {
@@ -212,11 +181,7 @@ impl ParticleSet {
     /// `field[k] = old_field[perm[k]]`. Each field is gathered into a scratch column of its
     /// element type, whose buffer then becomes the field's, the field's old buffer becoming
     /// the scratch: one extra column per element type, allocated once and reused.
-    pub fn gather_all(
-        &mut self,
-        backend: &mut dyn Backend,
-        perm: BufferId,
-    ) -> Result<(), RuntimeError> {
+    pub fn gather_all(&mut self, backend: &mut dyn Backend, perm: BufferId) -> Result<(), RuntimeError> {
         if backend.buffer_type(perm)? != ElemType::U32 || backend.buffer_len(perm)? < self.len {
             return Err(RuntimeError::BadPermutation {
                 set: self.name.clone(),

@@ -153,7 +153,11 @@ pub fn prelude(dim: u32) -> String {
 /// The complete WGSL module of `meta` for dimension `dim` and SPH kernel function `sph`.
 pub fn assemble(meta: &KernelMeta, dim: u32, sph: SphKernelKind) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "// adasph kernel `{}` ({}-D), generated from {}", meta.name, dim, meta.source);
+    let _ = writeln!(
+        s,
+        "// adasph kernel `{}` ({}-D), generated from {}",
+        meta.name, dim, meta.source
+    );
     s.push_str(&prelude(dim));
     s.push_str(&crate::sph_kernel::wgsl_library(sph, dim));
     if meta.uses_sdf {

@@ -7,13 +7,7 @@ fn no_cpu<S: Scalar, const D: usize>(_: &CpuLaunch<'_, S, D>) -> Reduced<S, D> {
     Reduced::None
 }
 
-const fn p(
-    name: &'static str,
-    kind: ParamKind,
-    ty: ElemType,
-    at_i: bool,
-    at_other: bool,
-) -> ParamMeta {
+const fn p(name: &'static str, kind: ParamKind, ty: ElemType, at_i: bool, at_other: bool) -> ParamMeta {
     ParamMeta {
         name,
         kind,
@@ -73,20 +67,10 @@ use ElemType::{I32, Real, U32, Vec};
 kernel!(
     DENSITY,
     "density",
-    [
-        fij("x", Vec),
-        fij("m", Real),
-        fij("h", Real),
-        out("rho", Real)
-    ],
+    [fij("x", Vec), fij("m", Real), fij("h", Real), out("rho", Real)],
     [None]
 );
-kernel!(
-    EOS,
-    "eos",
-    [fi("rho", Real), param("k", Real), out("p", Real)],
-    []
-);
+kernel!(EOS, "eos", [fi("rho", Real), param("k", Real), out("p", Real)], []);
 kernel!(
     PRESSURE_ACCEL,
     "pressure_accel",
@@ -104,12 +88,7 @@ kernel!(GRAVITY, "gravity", [param("g", Vec), out("a", Vec)], []);
 kernel!(
     INTEGRATE,
     "integrate",
-    [
-        inout("v", Vec),
-        inout("x", Vec),
-        fi("a", Vec),
-        param("dt", Real)
-    ],
+    [inout("v", Vec), inout("x", Vec), fi("a", Vec), param("dt", Real)],
     []
 );
 kernel!(
@@ -137,18 +116,8 @@ kernel!(
     [Some("boundary")]
 );
 kernel!(MASS_AS_U32, "mass_as_u32", [fi("m", U32)], []);
-kernel!(
-    DIAG,
-    "diagnostics",
-    [fi("x", Vec), out("debug_flag", I32)],
-    []
-);
-kernel!(
-    NEEDS_T,
-    "needs_t",
-    [fi("temperature", Real), out("heat", Real)],
-    []
-);
+kernel!(DIAG, "diagnostics", [fi("x", Vec), out("debug_flag", I32)], []);
+kernel!(NEEDS_T, "needs_t", [fi("temperature", Real), out("heat", Real)], []);
 kernel!(
     BINDS_ONLY,
     "binds_only",
@@ -257,9 +226,7 @@ fn foreign_fields_belong_to_the_set_the_tag_names() {
     boundary.validate().unwrap();
 
     let mut other = FieldPlan::new("rigid");
-    other
-        .add_foreign("boundary", &[&BOUNDARY_DENSITY], "other")
-        .unwrap();
+    other.add_foreign("boundary", &[&BOUNDARY_DENSITY], "other").unwrap();
     assert_eq!(names(&other), [("w", Real)]);
 }
 
@@ -289,9 +256,7 @@ fn type_conflict_names_both_kernels_and_types() {
 
     // Within one call as well.
     let mut plan = FieldPlan::new("fluid");
-    let err = plan
-        .add_module("bad", &[&MASS_AS_U32, &DENSITY])
-        .unwrap_err();
+    let err = plan.add_module("bad", &[&MASS_AS_U32, &DENSITY]).unwrap_err();
     assert!(matches!(
         err,
         FieldError::TypeConflict { ref first_kernel, first_type: U32, ref kernel, ty: Real, .. }
@@ -364,12 +329,7 @@ fn never_written_names_field_and_first_reader() {
 #[test]
 fn initialised_fields_pass_and_are_planned() {
     let mut plan = fluid();
-    assert!(
-        plan.validate()
-            .unwrap_err()
-            .to_string()
-            .contains("field `h`")
-    );
+    assert!(plan.validate().unwrap_err().to_string().contains("field `h`"));
     plan.initialise("m", Real).unwrap();
     plan.initialise("h", Real).unwrap();
     plan.validate().unwrap();
@@ -377,10 +337,7 @@ fn initialised_fields_pass_and_are_planned() {
     // An initial condition no kernel uses is still allocated (output reads it).
     plan.initialise("colour", Real).unwrap();
     assert!(plan.contains("colour"));
-    assert_eq!(
-        plan.field("colour").unwrap().declared_by,
-        INITIAL_CONDITIONS
-    );
+    assert_eq!(plan.field("colour").unwrap().declared_by, INITIAL_CONDITIONS);
     assert!(plan.field("colour").unwrap().modules.is_empty());
     plan.validate().unwrap();
 }
@@ -426,12 +383,7 @@ fn memory_report_counts_bytes_for_f32_f64_2d_3d() {
     let mut plan = fluid();
     plan.add_module("neighbours", &[&CELL_INDEX]).unwrap();
     // Fields: a, v, x (Vec); h, m, p, rho (Real); cell (u32).
-    for (scalar, dim, particles) in [
-        (4usize, 2u32, 1000usize),
-        (4, 3, 1000),
-        (8, 2, 37),
-        (8, 3, 37),
-    ] {
+    for (scalar, dim, particles) in [(4usize, 2u32, 1000usize), (4, 3, 1000), (8, 2, 37), (8, 3, 37)] {
         let vec = scalar * dim as usize;
         let per_particle = 3 * vec + 4 * scalar + 4;
         let r = plan.memory_report(particles, scalar, dim);

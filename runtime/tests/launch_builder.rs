@@ -6,9 +6,9 @@ use adasph_runtime::fields::FieldPlan;
 use adasph_runtime::launch_builder::{BindError, KernelLaunch};
 use adasph_runtime::particle_set::{ParticleSet, RuntimeError};
 use adasph_runtime::{
-    Backend, BackendError, BackendSelector, BufferId, CpuLaunch, ElemType, HostData, KernelMeta,
-    Launch, LaunchArg, NeighborBuffers, ParamKind, ParamMeta, ParamValue, ReduceMeta, ReduceOp,
-    ReduceValue, Reduced, SVec, Scalar, SdfScene, SphKernelKind,
+    Backend, BackendError, BackendSelector, BufferId, CpuLaunch, ElemType, HostData, KernelMeta, Launch, LaunchArg,
+    NeighborBuffers, ParamKind, ParamMeta, ParamValue, ReduceMeta, ReduceOp, ReduceValue, Reduced, SVec, Scalar,
+    SdfScene, SphKernelKind,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -58,11 +58,7 @@ impl Mock {
     }
     /// Values per element.
     fn width(&self, ty: ElemType) -> usize {
-        if ty == ElemType::Vec {
-            self.dim as usize
-        } else {
-            1
-        }
+        if ty == ElemType::Vec { self.dim as usize } else { 1 }
     }
     fn reals(&self, id: BufferId) -> Vec<f64> {
         self.get(id).unwrap().as_real().unwrap().to_vec()
@@ -204,13 +200,7 @@ impl Backend for Mock {
         }
         Ok(())
     }
-    fn gather(
-        &mut self,
-        src: BufferId,
-        perm: BufferId,
-        dst: BufferId,
-        n: usize,
-    ) -> Result<(), BackendError> {
+    fn gather(&mut self, src: BufferId, perm: BufferId, dst: BufferId, n: usize) -> Result<(), BackendError> {
         self.gathers.push((src, perm, dst, n));
         let perm = self.get(perm)?.as_u32().unwrap().to_vec();
         let s = self.get(src)?.clone();
@@ -225,9 +215,7 @@ impl Backend for Mock {
             }
         }
         match (out, &s) {
-            (HostData::Real(o), HostData::Real(s)) | (HostData::Vec(o), HostData::Vec(s)) => {
-                pick(o, s, &perm, n, w)
-            }
+            (HostData::Real(o), HostData::Real(s)) | (HostData::Vec(o), HostData::Vec(s)) => pick(o, s, &perm, n, w),
             (HostData::U32(o), HostData::U32(s)) => pick(o, s, &perm, n, w),
             (HostData::I32(o), HostData::I32(s)) => pick(o, s, &perm, n, w),
             (o, s) => {
@@ -283,13 +271,7 @@ impl Backend for Mock {
             let cpu = CpuLaunch::<f64, 3> {
                 n: launch.n,
                 args,
-                neighbors: lists
-                    .iter()
-                    .map(|(o, l)| NeighborCsr {
-                        offsets: o,
-                        list: l,
-                    })
-                    .collect(),
+                neighbors: lists.iter().map(|(o, l)| NeighborCsr { offsets: o, list: l }).collect(),
                 sph_kernel: self.sph,
                 sdf: &self.sdf,
             };
@@ -316,24 +298,11 @@ impl Backend for Mock {
         })
     }
 
-    fn sort_by_key(
-        &mut self,
-        _keys: BufferId,
-        _perm: BufferId,
-        _n: usize,
-        _bits: u32,
-    ) -> Result<(), BackendError> {
+    fn sort_by_key(&mut self, _keys: BufferId, _perm: BufferId, _n: usize, _bits: u32) -> Result<(), BackendError> {
         Err(BackendError::Unsupported("sort_by_key in the mock".into()))
     }
-    fn exclusive_scan(
-        &mut self,
-        _input: BufferId,
-        _output: BufferId,
-        _n: usize,
-    ) -> Result<u32, BackendError> {
-        Err(BackendError::Unsupported(
-            "exclusive_scan in the mock".into(),
-        ))
+    fn exclusive_scan(&mut self, _input: BufferId, _output: BufferId, _n: usize) -> Result<u32, BackendError> {
+        Err(BackendError::Unsupported("exclusive_scan in the mock".into()))
     }
     fn memory_bytes(&self) -> usize {
         self.bufs
@@ -501,8 +470,7 @@ fn fluid_plan() -> FieldPlan {
 
 fn boundary_plan() -> FieldPlan {
     let mut plan = FieldPlan::new("walls");
-    plan.add_foreign("boundary", &[&EVERYTHING], "boundary")
-        .unwrap();
+    plan.add_foreign("boundary", &[&EVERYTHING], "boundary").unwrap();
     plan.initialise("x", V).unwrap();
     plan.initialise("psi", Real).unwrap();
     plan
@@ -534,10 +502,7 @@ fn allocate_creates_exactly_the_planned_fields() {
     let mut allocated: Vec<(ElemType, usize)> = b.allocs.iter().map(|(_, t, l)| (*t, *l)).collect();
     allocated.sort_by_key(|(t, _)| t.dsl_name());
     assert_eq!(b.allocs.len(), 6);
-    assert_eq!(
-        allocated,
-        [(Real, 5), (Real, 5), (V, 5), (V, 5), (V, 5), (U32, 5)]
-    );
+    assert_eq!(allocated, [(Real, 5), (Real, 5), (V, 5), (V, 5), (V, 5), (U32, 5)]);
     for (name, ty) in plan.fields() {
         let id = set.buffer(name).unwrap();
         assert_eq!(set.field_type(name), Some(ty));
@@ -547,14 +512,8 @@ fn allocate_creates_exactly_the_planned_fields() {
     assert_eq!(set.buffer("p"), None);
     assert_eq!(set.field_type("p"), None);
     // Zero-filled.
-    assert_eq!(
-        set.download(&mut b, "rho").unwrap(),
-        HostData::Real(vec![0.0; 5])
-    );
-    assert_eq!(
-        set.download(&mut b, "v").unwrap(),
-        HostData::Vec(vec![0.0; 15])
-    );
+    assert_eq!(set.download(&mut b, "rho").unwrap(), HostData::Real(vec![0.0; 5]));
+    assert_eq!(set.download(&mut b, "v").unwrap(), HostData::Vec(vec![0.0; 15]));
     // 2-D: the same field count.
     let mut b2 = Mock::new(2);
     let set2 = ParticleSet::allocate(&mut b2, &plan, 7).unwrap();
@@ -574,25 +533,16 @@ fn upload_and_download_check_name_type_and_length() {
     set.upload(&mut b, "x", &x).unwrap();
     assert_eq!(set.download(&mut b, "x").unwrap(), x);
     set.fill(&mut b, "m", ParamValue::Real(2.5)).unwrap();
-    assert_eq!(
-        set.download(&mut b, "m").unwrap(),
-        HostData::Real(vec![2.5; 3])
-    );
+    assert_eq!(set.download(&mut b, "m").unwrap(), HostData::Real(vec![2.5; 3]));
 
-    let err = set
-        .upload(&mut b, "p", &HostData::Real(vec![0.0; 3]))
-        .unwrap_err();
+    let err = set.upload(&mut b, "p", &HostData::Real(vec![0.0; 3])).unwrap_err();
     assert_eq!(err.to_string(), "particle set `fluid` has no field `p`");
-    let err = set
-        .upload(&mut b, "m", &HostData::U32(vec![0; 3]))
-        .unwrap_err();
+    let err = set.upload(&mut b, "m", &HostData::U32(vec![0; 3])).unwrap_err();
     assert_eq!(
         err.to_string(),
         "particle set `fluid`: field `m` holds Real, u32 data was given"
     );
-    let err = set
-        .upload(&mut b, "m", &HostData::Real(vec![0.0; 4]))
-        .unwrap_err();
+    let err = set.upload(&mut b, "m", &HostData::Real(vec![0.0; 4])).unwrap_err();
     assert_eq!(
         err,
         RuntimeError::FieldLength {
@@ -602,18 +552,9 @@ fn upload_and_download_check_name_type_and_length() {
             want: 3
         }
     );
-    let err = set
-        .upload(&mut b, "x", &HostData::Vec(vec![0.0; 5]))
-        .unwrap_err();
+    let err = set.upload(&mut b, "x", &HostData::Vec(vec![0.0; 5])).unwrap_err();
     assert!(
-        matches!(
-            err,
-            RuntimeError::RaggedVec {
-                values: 5,
-                dim: 2,
-                ..
-            }
-        ),
+        matches!(err, RuntimeError::RaggedVec { values: 5, dim: 2, .. }),
         "{err}"
     );
     let err = set.fill(&mut b, "x", ParamValue::Real(1.0)).unwrap_err();
@@ -656,8 +597,7 @@ fn gather_all_reorders_every_field_and_reuses_scratch() {
         .unwrap();
     set.upload(&mut b, "rho", &HostData::Real(vec![-1.0, -2.0, -3.0, -4.0]))
         .unwrap();
-    set.upload(&mut b, "step", &HostData::U32(vec![7, 8, 9, 10]))
-        .unwrap();
+    set.upload(&mut b, "step", &HostData::U32(vec![7, 8, 9, 10])).unwrap();
     let perm = u32_buffer(&mut b, &[2, 0, 3, 1]);
     let allocs_before = b.allocs.len();
 
@@ -670,10 +610,7 @@ fn gather_all_reorders_every_field_and_reuses_scratch() {
         set.download(&mut b, "rho").unwrap(),
         HostData::Real(vec![-3.0, -1.0, -4.0, -2.0])
     );
-    assert_eq!(
-        set.download(&mut b, "step").unwrap(),
-        HostData::U32(vec![9, 7, 10, 8])
-    );
+    assert_eq!(set.download(&mut b, "step").unwrap(), HostData::U32(vec![9, 7, 10, 8]));
     assert_eq!(
         set.download(&mut b, "x").unwrap(),
         HostData::Vec(vec![2.0, 2.5, 0.0, 0.5, 3.0, 3.5, 1.0, 1.5])
@@ -694,10 +631,7 @@ fn gather_all_reorders_every_field_and_reuses_scratch() {
         set.download(&mut b, "m").unwrap(),
         HostData::Real(vec![4.0, 3.0, 2.0, 1.0])
     );
-    assert_eq!(
-        set.download(&mut b, "step").unwrap(),
-        HostData::U32(vec![10, 9, 8, 7])
-    );
+    assert_eq!(set.download(&mut b, "step").unwrap(), HostData::U32(vec![10, 9, 8, 7]));
 
     // Ids stay distinct after swapping.
     let mut ids: Vec<BufferId> = set.fields().map(|(_, _, id)| id).collect();
@@ -788,25 +722,18 @@ fn launch_binds_fields_values_in_param_order_and_runs() {
         b.reals(set.buffer("x").unwrap()),
         [0.25, 0.0, 0.0, 1.0, 1.5, 1.0, 2.0, 2.0, 2.75]
     );
-    assert_eq!(
-        set.download(&mut b, "step").unwrap(),
-        HostData::U32(vec![42; 3])
-    );
+    assert_eq!(set.download(&mut b, "step").unwrap(), HostData::U32(vec![42; 3]));
 
     // A reduction returns the backend's value; `.count` limits the particles.
     let speed = KernelLaunch::new(&MAX_SPEED, &set).run(&mut b).unwrap();
     assert_eq!(speed, ReduceValue::Real(1.5));
-    let speed = KernelLaunch::new(&MAX_SPEED, &set)
-        .count(2)
-        .run(&mut b)
-        .unwrap();
+    let speed = KernelLaunch::new(&MAX_SPEED, &set).count(2).run(&mut b).unwrap();
     assert_eq!(speed, ReduceValue::Real(1.0));
     assert_eq!(b.launches[3].n, 2);
 
     // The same launch can be resolved and run again; `.buffer` overrides a field.
     let other_m = b.alloc(Real, 3).unwrap();
-    b.upload(other_m, &HostData::Real(vec![2.0, 3.0, 4.0]))
-        .unwrap();
+    b.upload(other_m, &HostData::Real(vec![2.0, 3.0, 4.0])).unwrap();
     let density = KernelLaunch::new(&DENSITY, &set)
         .neighbors(None, nb)
         .buffer("m", other_m);
@@ -925,9 +852,7 @@ fn every_missing_binding_is_an_error_naming_kernel_and_parameter() {
         },
     );
     // Complete: runs.
-    everything_launch(&fluid, &walls, bufs, "")
-        .run(&mut b)
-        .unwrap();
+    everything_launch(&fluid, &walls, bufs, "").run(&mut b).unwrap();
     let launches = b.launches.len();
 
     let cases = [
@@ -956,9 +881,7 @@ fn every_missing_binding_is_an_error_naming_kernel_and_parameter() {
         ),
     ];
     for (skip, message) in cases {
-        let err = everything_launch(&fluid, &walls, bufs, skip)
-            .run(&mut b)
-            .unwrap_err();
+        let err = everything_launch(&fluid, &walls, bufs, skip).run(&mut b).unwrap_err();
         assert_eq!(err.to_string(), message, "skipping {skip}");
     }
 
@@ -975,10 +898,7 @@ fn every_missing_binding_is_an_error_naming_kernel_and_parameter() {
             field: "rho"
         }
     );
-    assert_eq!(
-        err.to_string(),
-        "kernel `everything`: set `fluid` has no field `rho`"
-    );
+    assert_eq!(err.to_string(), "kernel `everything`: set `fluid` has no field `rho`");
     // ... or a second set that lacks one.
     let mut walls_plan = FieldPlan::new("walls");
     walls_plan.initialise("x", V).unwrap();
@@ -986,22 +906,13 @@ fn every_missing_binding_is_an_error_naming_kernel_and_parameter() {
     let err = everything_launch(&fluid, &walls_no_psi, bufs, "")
         .run(&mut b)
         .unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "kernel `everything`: set `walls` has no field `psi`"
-    );
+    assert_eq!(err.to_string(), "kernel `everything`: set `walls` has no field `psi`");
 
     // Missing parameter of a simpler kernel, the brief's example.
     let plan = fluid_plan();
     let set = ParticleSet::allocate(&mut b, &plan, 4).unwrap();
-    let err = KernelLaunch::new(&ADVECT, &set)
-        .u32("k0", 1)
-        .run(&mut b)
-        .unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "kernel `advect`: parameter `dt` was not given"
-    );
+    let err = KernelLaunch::new(&ADVECT, &set).u32("k0", 1).run(&mut b).unwrap_err();
+    assert_eq!(err.to_string(), "kernel `advect`: parameter `dt` was not given");
 
     // Nothing incomplete reached the backend.
     assert_eq!(b.launches.len(), launches);
@@ -1014,10 +925,7 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
     let run = |l: KernelLaunch<'_>, b: &mut Mock| bind_err(l.run(b));
 
     // A value of the wrong type.
-    let err = run(
-        KernelLaunch::new(&ADVECT, &set).u32("k0", 1).u32("dt", 1),
-        &mut b,
-    );
+    let err = run(KernelLaunch::new(&ADVECT, &set).u32("k0", 1).u32("dt", 1), &mut b);
     assert_eq!(
         err,
         BindError::ValueType {
@@ -1031,12 +939,7 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         err.to_string(),
         "kernel `advect`: parameter `dt` is Real, a u32 value was given"
     );
-    let err = run(
-        KernelLaunch::new(&ADVECT, &set)
-            .real("k0", 1.0)
-            .real("dt", 0.1),
-        &mut b,
-    );
+    let err = run(KernelLaunch::new(&ADVECT, &set).real("k0", 1.0).real("dt", 0.1), &mut b);
     assert!(matches!(
         err,
         BindError::ValueType {
@@ -1088,12 +991,7 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         ),
         "{err}"
     );
-    let err = run(
-        KernelLaunch::new(&ADVECT, &set)
-            .buffer("dt", u)
-            .u32("k0", 1),
-        &mut b,
-    );
+    let err = run(KernelLaunch::new(&ADVECT, &set).buffer("dt", u).u32("k0", 1), &mut b);
     assert!(
         matches!(
             err,
@@ -1111,10 +1009,7 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         offsets: u32_buffer(&mut b, &[0, 0, 0, 0, 0]),
         list: u32_buffer(&mut b, &[0]),
     };
-    let err = run(
-        KernelLaunch::new(&MAX_SPEED, &set).neighbors(None, nb),
-        &mut b,
-    );
+    let err = run(KernelLaunch::new(&MAX_SPEED, &set).neighbors(None, nb), &mut b);
     assert_eq!(
         err.to_string(),
         "kernel `max_speed` does not iterate the neighbours of its own set (`neighbors()`), but a neighbour list was given for it"
@@ -1132,10 +1027,7 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         offsets: u32_buffer(&mut b, &[0, 0, 0]),
         list: nb.list,
     };
-    let err = run(
-        KernelLaunch::new(&DENSITY, &set).neighbors(None, short),
-        &mut b,
-    );
+    let err = run(KernelLaunch::new(&DENSITY, &set).neighbors(None, short), &mut b);
     assert!(
         matches!(
             err,
@@ -1151,21 +1043,12 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         offsets: nb.offsets,
         list: b.alloc(Real, 1).unwrap(),
     };
-    let err = run(
-        KernelLaunch::new(&DENSITY, &set).neighbors(None, reals),
-        &mut b,
-    );
-    assert!(
-        matches!(err, BindError::BadNeighbors { part: "list", .. }),
-        "{err}"
-    );
+    let err = run(KernelLaunch::new(&DENSITY, &set).neighbors(None, reals), &mut b);
+    assert!(matches!(err, BindError::BadNeighbors { part: "list", .. }), "{err}");
 
     // A count beyond the set's columns.
     let err = run(
-        KernelLaunch::new(&ADVECT, &set)
-            .real("dt", 0.1)
-            .u32("k0", 1)
-            .count(5),
+        KernelLaunch::new(&ADVECT, &set).real("dt", 0.1).u32("k0", 1).count(5),
         &mut b,
     );
     assert_eq!(
@@ -1180,9 +1063,6 @@ fn wrong_types_unknown_names_and_short_buffers_are_errors() {
         .buffer("a", BufferId(9999))
         .run(&mut b)
         .unwrap_err();
-    assert_eq!(
-        err,
-        RuntimeError::Backend(BackendError::UnknownBuffer(BufferId(9999)))
-    );
+    assert_eq!(err, RuntimeError::Backend(BackendError::UnknownBuffer(BufferId(9999))));
     assert!(b.launches.is_empty());
 }

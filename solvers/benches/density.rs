@@ -30,6 +30,9 @@ const RHO0: f64 = 1000.0;
 const H_OVER_DX: f64 = 2.0;
 const JITTER: f64 = 0.1;
 const SAMPLES: usize = 10;
+/// Alternating generated / hand-written runs after criterion's measurement: their ratio of
+/// medians is robust against load on the machine that drifts between two criterion runs.
+const INTERLEAVED_ROUNDS: usize = 20;
 /// Particles per rayon task of the hand-written loop (the CPU backend's chunk is 256 too).
 const CHUNK: usize = 256;
 
@@ -63,20 +66,20 @@ struct Plain<S> {
     list: Vec<u32>,
 }
 
-/// What an engineer would write by hand: rho_i = sum_j m_j W(x_i - x_j, (h_i + h_j) / 2).
+/// What an engineer would write by hand: rho_i = sum_j m_j W(x_i - x_j, (h_i + h_j) / 2),
+/// chunks of particles in parallel, safe indexing.
 fn hand_density<S: Scalar>(p: &Plain<S>, rho: &mut [S]) {
     let half = S::from_f64(0.5);
+    let (x, h, m, offsets, list) = (&p.x[..], &p.h[..], &p.m[..], &p.offsets[..], &p.list[..]);
     rho.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
         for (k, r) in out.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let xi = p.x[i];
-            let hi = p.h[i];
+            let xi = SVec(x[i]);
+            let hi = h[i];
             let mut sum = S::ZERO;
-            for &j in &p.list[p.offsets[i] as usize..p.offsets[i + 1] as usize] {
+            for &j in &list[offsets[i] as usize..offsets[i + 1] as usize] {
                 let j = j as usize;
-                let xj = p.x[j];
-                let d = SVec([xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]]);
-                sum += p.m[j] * WendlandC4::w::<S, 3>(d, half * (hi + p.h[j]));
+                sum += m[j] * WendlandC4::w::<S, 3>(xi - SVec(x[j]), half * (hi + h[j]));
             }
             *r = sum;
         }
@@ -92,20 +95,37 @@ impl Samples {
         self.0.borrow_mut().push(elapsed.as_secs_f64() / iters as f64);
     }
     /// The median over the last `SAMPLES` records (criterion's measurement samples; the
-    /// earlier ones are its warm-up).
-    fn median(&self) -> f64 {
+    /// earlier ones are its warm-up); `None` when criterion's filter skipped the benchmark.
+    fn median(&self) -> Option<f64> {
         let v = self.0.borrow();
-        let mut last: Vec<f64> = v[v.len().saturating_sub(SAMPLES)..].to_vec();
-        last.sort_by(f64::total_cmp);
-        let n = last.len();
-        if n == 0 {
-            f64::NAN
-        } else if n % 2 == 1 {
-            last[n / 2]
-        } else {
-            0.5 * (last[n / 2 - 1] + last[n / 2])
-        }
+        (!v.is_empty()).then(|| median(v[v.len().saturating_sub(SAMPLES)..].to_vec()))
     }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The 1-minute load average (the machine is shared; figures under load are slower).
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".to_string())
+}
+
+fn time_once(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64()
 }
 
 fn to_s<S: Scalar>(v: &[f64]) -> Vec<S> {
@@ -145,7 +165,10 @@ fn bench_backend<S: Scalar>(c: &mut Criterion, sel: BackendSelector) {
     // The same (sorted) arrays and list, in plain vectors.
     let xs = download_real(b, &set, "x");
     let plain = Plain::<S> {
-        x: xs.chunks(3).map(|p| [S::from_f64(p[0]), S::from_f64(p[1]), S::from_f64(p[2])]).collect(),
+        x: xs
+            .chunks(3)
+            .map(|p| [S::from_f64(p[0]), S::from_f64(p[1]), S::from_f64(p[2])])
+            .collect(),
         h: to_s(&download_real(b, &set, "h")),
         m: to_s(&download_real(b, &set, "m")),
         offsets: download_u32(b, nb.offsets),
@@ -188,8 +211,22 @@ fn bench_backend<S: Scalar>(c: &mut Criterion, sel: BackendSelector) {
         group.finish();
     }
 
+    let (Some(tg), Some(th)) = (generated.median(), hand.median()) else {
+        search.release(b);
+        set.free(b);
+        return;
+    };
+    let (mut ig, mut ih) = (Vec::new(), Vec::new());
+    for _ in 0..INTERLEAVED_ROUNDS {
+        ig.push(time_once(|| {
+            black_box(launch.run(b).unwrap());
+        }));
+        ih.push(time_once(|| hand_density(black_box(&plain), &mut rho_hand)));
+    }
+    let (ig, ih) = (median(ig), median(ih));
+
     // Both compute the same numbers; interior particles (farther than h from every wall)
-    // should have rho close to rho0.
+    // show the summation's accuracy at this resolution (h = 2 dx is few neighbours).
     let rho_gen = download_real(b, &set, "rho");
     let max_diff = rho_gen
         .iter()
@@ -207,19 +244,23 @@ fn bench_backend<S: Scalar>(c: &mut Criterion, sel: BackendSelector) {
     let mean = interior.iter().sum::<f64>() / interior.len() as f64;
     let max_err = interior.iter().map(|r| (r - 1.0).abs()).fold(0.0, f64::max);
 
-    let (tg, th) = (generated.median(), hand.median());
     println!(
         "density-bench: backend={sel} n={n} pairs/particle={:.2} generated_median_ms={:.3} hand_median_ms={:.3} \
-         ratio={:.3} max|rho_gen-rho_hand|/rho0={:.1e} interior_mean_rho/rho0={:.5} interior_max|rho/rho0-1|={:.2e} \
-         rayon_threads={}",
+         ratio={:.3} interleaved: generated_ms={:.3} hand_ms={:.3} ratio={:.3} \
+         max|rho_gen-rho_hand|/rho0={:.1e} interior_mean_rho/rho0={:.5} interior_max|rho/rho0-1|={:.2e} \
+         rayon_threads={} loadavg={}",
         pairs as f64 / n as f64,
         tg * 1e3,
         th * 1e3,
         tg / th,
+        ig * 1e3,
+        ih * 1e3,
+        ig / ih,
         max_diff / RHO0,
         mean,
         max_err,
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        loadavg(),
     );
     search.release(b);
     set.free(b);

@@ -12,7 +12,7 @@
 
 use adasph_backends::{create_backend, test_backend};
 use adasph_runtime::{Backend, BackendSelector, BufferId, ElemType, FieldPlan, HostData, ParticleSet};
-use adasph_solvers::neighbors::NeighborSearch;
+use adasph_solvers::neighbors::{CellGrid, CellStructure, NeighborList, NeighborSearch};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -24,6 +24,8 @@ const DX: f64 = 0.02;
 const H_OVER_DX: f64 = 2.0;
 const JITTER: f64 = 0.1;
 const SAMPLES: usize = 10;
+/// Repetitions of the (unmeasured by criterion) phase breakdown.
+const PHASE_REPS: usize = 5;
 
 /// Lattice cells per axis for about `n` particles: 10,000 = 25 x 20 x 20, 100,000 = 50 x 50 x 40.
 fn cells_for(n: usize) -> [usize; 3] {
@@ -62,25 +64,59 @@ impl Samples {
         self.0.borrow_mut().push(elapsed.as_secs_f64() / iters as f64);
     }
     /// The median over the last `SAMPLES` records (criterion's measurement samples; the
-    /// earlier ones are its warm-up).
-    fn median(&self) -> f64 {
+    /// earlier ones are its warm-up); `None` when criterion's filter skipped the benchmark.
+    fn median(&self) -> Option<f64> {
         let v = self.0.borrow();
-        let mut last: Vec<f64> = v[v.len().saturating_sub(SAMPLES)..].to_vec();
-        last.sort_by(f64::total_cmp);
-        let n = last.len();
-        if n == 0 {
-            f64::NAN
-        } else if n % 2 == 1 {
-            last[n / 2]
-        } else {
-            0.5 * (last[n / 2 - 1] + last[n / 2])
-        }
+        (!v.is_empty()).then(|| median(v[v.len().saturating_sub(SAMPLES)..].to_vec()))
     }
 }
 
 /// Wait for everything queued so far (a no-op cost on the CPU backend).
 fn sync(b: &mut dyn Backend, probe: BufferId) {
     black_box(b.download(probe).unwrap());
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The two halves of an update timed apart (median of `PHASE_REPS`, seconds): the cell
+/// structure (cell keys, sort by key, gather of every field, cells, hash table) and the
+/// neighbour list (counting pass, scan, list pass), on the already sorted set.
+fn phases(b: &mut dyn Backend, set: &mut ParticleSet, probe: BufferId, lo: [f64; 3], hi: [f64; 3]) -> (f64, f64) {
+    let grid = CellGrid::new(3, lo, hi, H_OVER_DX * DX).unwrap();
+    let mut cells = CellStructure::new();
+    let mut list = NeighborList::new();
+    let (mut tc, mut tl) = (Vec::new(), Vec::new());
+    for _ in 0..PHASE_REPS {
+        let t = Instant::now();
+        cells.build(b, set, grid).unwrap();
+        sync(b, probe);
+        tc.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        black_box(list.build(b, set, set, &cells).unwrap());
+        sync(b, probe);
+        tl.push(t.elapsed().as_secs_f64());
+    }
+    cells.release(b);
+    list.release(b);
+    (median(tc), median(tl))
+}
+
+/// The 1-minute load average (the machine is shared; figures under load are slower).
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".to_string())
 }
 
 fn bench_case(c: &mut Criterion, sel: BackendSelector, mut backend: Box<dyn Backend>, n: usize) {
@@ -126,18 +162,24 @@ fn bench_case(c: &mut Criterion, sel: BackendSelector, mut backend: Box<dyn Back
         });
         group.finish();
     }
-    let stats = search.stats();
-    let t = samples.median();
-    println!(
-        "neighbor-bench: backend={sel} device=\"{}\" n={n} pairs/particle={:.2} cells={} median_ms={:.3} \
-         ns/particle={:.1} first_update_ms={:.1}",
-        b.device_name(),
-        stats.pairs as f64 / n as f64,
-        stats.occupied_cells,
-        t * 1e3,
-        t * 1e9 / n as f64,
-        first * 1e3,
-    );
+    if let Some(t) = samples.median() {
+        let stats = search.stats();
+        let (t_cells, t_list) = phases(b, &mut set, probe, [0.0; 3], hi);
+        println!(
+            "neighbor-bench: backend={sel} device=\"{}\" n={n} pairs/particle={:.2} cells={} median_ms={:.3} \
+             ns/particle={:.1} (cell structure incl. sort {:.1} + neighbour list {:.1} ns/particle) \
+             first_update_ms={:.1} loadavg={}",
+            b.device_name(),
+            stats.pairs as f64 / n as f64,
+            stats.occupied_cells,
+            t * 1e3,
+            t * 1e9 / n as f64,
+            t_cells * 1e9 / n as f64,
+            t_list * 1e9 / n as f64,
+            first * 1e3,
+            loadavg(),
+        );
+    }
     search.release(b);
     b.free(probe);
     set.free(b);
@@ -145,7 +187,12 @@ fn bench_case(c: &mut Criterion, sel: BackendSelector, mut backend: Box<dyn Back
 
 fn neighbor_benches(c: &mut Criterion) {
     for n in [10_000, 100_000] {
-        bench_case(c, BackendSelector::Cpu, create_backend(BackendSelector::Cpu, 3).unwrap(), n);
+        bench_case(
+            c,
+            BackendSelector::Cpu,
+            create_backend(BackendSelector::Cpu, 3).unwrap(),
+            n,
+        );
     }
     for n in [10_000, 100_000] {
         match test_backend(BackendSelector::Gpu, 3) {

@@ -1,7 +1,12 @@
 //! adasph-solvers: the physics modules, written as DSL kernels plus host-side control.
 
+pub mod boundary;
 pub mod density;
+pub mod dfsph;
+pub mod fluid;
 pub mod neighbors;
+pub mod simulation;
+pub mod wcsph;
 
 use adasph_runtime::KernelMeta;
 
@@ -10,5 +15,32 @@ use adasph_runtime::KernelMeta;
 pub fn kernels() -> Vec<&'static KernelMeta> {
     let mut all: Vec<&'static KernelMeta> = vec![&density::density];
     all.extend_from_slice(neighbors::NeighborSearch::KERNELS);
+    all.extend_from_slice(&[
+        &fluid::fluid_density,
+        &fluid::gravity,
+        &fluid::xsph_viscosity,
+        &fluid::artificial_viscosity,
+        &fluid::laplacian_viscosity,
+        &fluid::advance_velocity,
+        &fluid::advance_position,
+        &fluid::max_speed,
+        &fluid::min_support,
+        &fluid::kinetic_energy,
+        &fluid::compression_sum,
+        &fluid::compression_max,
+        &fluid::escaped_count,
+        &wcsph::tait_pressure,
+        &wcsph::pressure_acceleration,
+        &dfsph::dfsph_factor,
+        &dfsph::dfsph_density_pressure,
+        &dfsph::dfsph_divergence_pressure,
+        &dfsph::pressure_velocity_update,
+        &dfsph::warm_start_pressure,
+        &dfsph::deviation_sum,
+        &boundary::particles::boundary_volume,
+        &boundary::particles::particle_boundary_terms,
+        &boundary::sdf::sdf_boundary_terms,
+        &boundary::sdf::sdf_keep_out,
+    ]);
     all
 }

@@ -64,7 +64,7 @@ fn check(sel: BackendSelector, dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], 
     let offsets = download_u32(b, offsets);
     let list = download_u32(b, list);
     let d = dim as usize;
-    assert_eq!(offsets.len() >= n + 1, true, "offsets hold n + 1 entries");
+    assert!(offsets.len() > n, "offsets hold n + 1 entries");
     assert_eq!(offsets[0], 0);
 
     // The reordering is a permutation of the input (as multisets of (x, h)).
@@ -93,7 +93,10 @@ fn check(sel: BackendSelector, dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], 
             k
         };
         let keys: Vec<u64> = (0..n).map(|i| morton(grid.cell_of(&xs[i * d..(i + 1) * d]))).collect();
-        assert!(keys.windows(2).all(|w| w[0] <= w[1]), "{sel}: particles are not sorted by cell");
+        assert!(
+            keys.windows(2).all(|w| w[0] <= w[1]),
+            "{sel}: particles are not sorted by cell"
+        );
     }
 
     let f64_math = sel == BackendSelector::CpuF64;
@@ -109,7 +112,14 @@ fn check(sel: BackendSelector, dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], 
         dedup.dedup();
         assert_eq!(dedup.len(), got.len(), "{sel}: particle {i} lists a neighbour twice");
         for j in 0..n {
-            let (is_pair, borderline) = brute_pair(f64_math, d, &xs[i * d..(i + 1) * d], &xs[j * d..(j + 1) * d], hs[i], hs[j]);
+            let (is_pair, borderline) = brute_pair(
+                f64_math,
+                d,
+                &xs[i * d..(i + 1) * d],
+                &xs[j * d..(j + 1) * d],
+                hs[i],
+                hs[j],
+            );
             let listed = got.binary_search(&(j as u32)).is_ok();
             if is_pair != listed {
                 // Only a GPU's fused multiply-add may decide a pair at the threshold differently.
@@ -200,7 +210,9 @@ fn all_particles_in_one_cell_are_mutual_neighbours() {
     let mut rng = SmallRng::seed_from_u64(3);
     for dim in [2u32, 3] {
         let n = 150;
-        let x: Vec<f64> = (0..n * dim as usize).map(|_| 0.5 + 0.01 * rng.random::<f64>()).collect();
+        let x: Vec<f64> = (0..n * dim as usize)
+            .map(|_| 0.5 + 0.01 * rng.random::<f64>())
+            .collect();
         let h = vec![0.3; n];
         on_all_backends(dim, UNIT_LO, UNIT_HI, &x, &h, Some(n * n));
     }
@@ -232,7 +244,9 @@ fn one_particle_is_its_own_neighbour() {
 fn no_particles_give_an_empty_list() {
     for dim in [2u32, 3] {
         for sel in BackendSelector::ALL {
-            let Some(mut backend) = test_backend(sel, dim) else { continue };
+            let Some(mut backend) = test_backend(sel, dim) else {
+                continue;
+            };
             let b = backend.as_mut();
             let mut set = make_set(b, &[], &[]);
             let mut search = NeighborSearch::new(dim, UNIT_LO, UNIT_HI);
@@ -250,7 +264,9 @@ fn particles_outside_the_domain_keep_exact_neighbour_sets() {
     let mut rng = SmallRng::seed_from_u64(5);
     for dim in [2u32, 3] {
         let n = 600;
-        let x: Vec<f64> = (0..n * dim as usize).map(|_| -0.4 + 1.8 * rng.random::<f64>()).collect();
+        let x: Vec<f64> = (0..n * dim as usize)
+            .map(|_| -0.4 + 1.8 * rng.random::<f64>())
+            .collect();
         let h: Vec<f64> = (0..n).map(|_| 0.08 + 0.04 * rng.random::<f64>()).collect();
         on_all_backends(dim, UNIT_LO, UNIT_HI, &x, &h, None);
     }
@@ -265,7 +281,9 @@ fn lattice_neighbour_counts_equal_the_analytic_count() {
         let x = lattice(dim, per_axis, 0.0625, 0.25);
         let h = vec![0.125; per_axis.pow(dim)];
         for sel in BackendSelector::ALL {
-            let Some(mut backend) = test_backend(sel, dim) else { continue };
+            let Some(mut backend) = test_backend(sel, dim) else {
+                continue;
+            };
             let b = backend.as_mut();
             let mut set = make_set(b, &x, &h);
             let mut search = NeighborSearch::new(dim, UNIT_LO, UNIT_HI);

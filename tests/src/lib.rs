@@ -1,6 +1,6 @@
 //! The harness of adasph's cross-crate tests.
 //!
-//! - [`all_kernels`]: every `#[kernel]` of the project (one line per module), and
+//! - [`all_kernels`]: every `#[kernel]` of the project (`adasph_solvers::kernels()`), and
 //!   [`kernels_declared_in`], which finds the kernels in the source so that a test can check
 //!   that the registry is complete;
 //! - [`cross_backend!`]: one test body instantiated for `cpu-f64`, `cpu` and `gpu` (the
@@ -25,16 +25,14 @@ pub use adasph_backends::test_backend;
 // The kernel registry
 // ---------------------------------------------------------------------------------------
 
-/// Every kernel of the project, one line per module. A kernel added in solvers/ and missing
-/// here fails `registry_lists_every_kernel_declared_in_solvers` (tests/tests/shaders.rs).
-const KERNEL_GROUPS: &[&[&KernelMeta]] = &[
-    &[&adasph_solvers::density::density],
-    NeighborSearch::KERNELS,
-];
-
-/// Every kernel of the project, in registry order, each once.
+/// Every kernel of the project, in registry order. The list itself is
+/// `adasph_solvers::kernels()` (one line per kernel, next to the modules; the facade's
+/// `adasph shaders` uses it too), so that there is one registry to keep complete:
+/// `registry_lists_every_kernel_declared_in_solvers` (tests/tests/shaders.rs) fails when a
+/// `#[kernel]` in solvers/src is missing from it, and the shader and cross-backend sweeps
+/// cover every kernel in it.
 pub fn all_kernels() -> Vec<&'static KernelMeta> {
-    KERNEL_GROUPS.iter().flat_map(|g| g.iter().copied()).collect()
+    adasph_solvers::kernels()
 }
 
 /// A kernel of [`all_kernels`] by name.
@@ -55,7 +53,10 @@ fn is_kernel_attribute(line: &str) -> bool {
     let Some(rest) = line.strip_prefix("#[") else {
         return false;
     };
-    let path: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':').collect();
+    let path: String = rest
+        .chars()
+        .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':')
+        .collect();
     let after = &rest[path.len()..];
     path.rsplit("::").next() == Some("kernel") && (after.starts_with(']') || after.starts_with('('))
 }
@@ -63,7 +64,9 @@ fn is_kernel_attribute(line: &str) -> bool {
 /// The name of the first `fn` at or after the start of `lines`.
 fn next_fn_name<'a>(lines: impl Iterator<Item = &'a str>) -> Option<String> {
     for line in lines {
-        let mut words = line.split(|c: char| c.is_whitespace() || c == '(' || c == '<').filter(|w| !w.is_empty());
+        let mut words = line
+            .split(|c: char| c.is_whitespace() || c == '(' || c == '<')
+            .filter(|w| !w.is_empty());
         while let Some(w) = words.next() {
             if w == "fn" {
                 return words.next().map(str::to_string);
@@ -99,7 +102,10 @@ pub fn kernels_declared_in(crate_dir: &Path, crate_name: &str) -> Vec<String> {
     for file in files {
         let rel = file.strip_prefix(&src).unwrap();
         let mut module: Vec<String> = vec![crate_name.to_string()];
-        let comps: Vec<String> = rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+        let comps: Vec<String> = rel
+            .components()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
         for (k, c) in comps.iter().enumerate() {
             if k + 1 < comps.len() {
                 module.push(c.clone());
@@ -151,13 +157,76 @@ pub fn reference_w(kind: SphKernelKind, dim: u32, r: f64, support: f64) -> f64 {
     c / support.powi(dim as i32) * w
 }
 
+/// The shape w(q) and its derivative w'(q) of Dehnen & Aly's Table 1, differentiated here
+/// by the product rule (not the project's simplified forms).
+fn reference_shape(kind: SphKernelKind, q: f64) -> (f64, f64) {
+    match kind {
+        SphKernelKind::WendlandC4 => {
+            let t = 1.0 - q;
+            let p = 1.0 + 6.0 * q + 35.0 * q * q / 3.0;
+            (t.powi(6) * p, -6.0 * t.powi(5) * p + t.powi(6) * (6.0 + 70.0 * q / 3.0))
+        }
+        SphKernelKind::CubicSpline => {
+            let b = (0.5 - q).max(0.0);
+            (
+                (1.0 - q).powi(3) - 4.0 * b.powi(3),
+                -3.0 * (1.0 - q).powi(2) + 12.0 * b * b,
+            )
+        }
+    }
+}
+
+fn reference_norm(kind: SphKernelKind, dim: u32) -> f64 {
+    let pi = std::f64::consts::PI;
+    match (kind, dim) {
+        (SphKernelKind::WendlandC4, 2) => 9.0 / pi,
+        (SphKernelKind::WendlandC4, _) => 495.0 / (32.0 * pi),
+        (SphKernelKind::CubicSpline, 2) => 80.0 / (7.0 * pi),
+        (SphKernelKind::CubicSpline, _) => 16.0 / pi,
+    }
+}
+
+/// grad W(r, H) / |r| = C / H^(d+2) w'(q) / q (its limit at r = 0 by a one-sided difference
+/// is not needed: w'(q)/q has a finite limit that both kernels reach polynomially).
+pub fn reference_grad_w_over_r(kind: SphKernelKind, dim: u32, r: f64, support: f64) -> f64 {
+    let q = r / support;
+    if q >= 1.0 {
+        return 0.0;
+    }
+    let c = reference_norm(kind, dim);
+    let g = if q > 0.0 {
+        reference_shape(kind, q).1 / q
+    } else {
+        // lim w'(q)/q = w''(0): Wendland C4 -56/3, cubic spline -6.
+        match kind {
+            SphKernelKind::WendlandC4 => -56.0 / 3.0,
+            SphKernelKind::CubicSpline => -6.0,
+        }
+    };
+    c / support.powi(dim as i32 + 2) * g
+}
+
+/// dW/dh at fixed r for W = C h^-d w(r / h): -C / h^(d+1) (d w(q) + q w'(q)).
+pub fn reference_dw_dh(kind: SphKernelKind, dim: u32, r: f64, support: f64) -> f64 {
+    let q = r / support;
+    if q >= 1.0 {
+        return 0.0;
+    }
+    let (w, dw) = reference_shape(kind, q);
+    -reference_norm(kind, dim) / support.powi(dim as i32 + 1) * (dim as f64 * w + q * dw)
+}
+
 /// The integral of [`reference_w`] over the plane or space (composite Simpson in r): 1 for a
 /// correctly normalised kernel.
 pub fn reference_w_integral(kind: SphKernelKind, dim: u32) -> f64 {
     let n = 20_000;
     let step = 1.0 / n as f64;
     let f = |r: f64| {
-        let shell = if dim == 2 { 2.0 * std::f64::consts::PI * r } else { 4.0 * std::f64::consts::PI * r * r };
+        let shell = if dim == 2 {
+            2.0 * std::f64::consts::PI * r
+        } else {
+            4.0 * std::f64::consts::PI * r * r
+        };
         shell * reference_w(kind, dim, r, 1.0)
     };
     let mut s = f(0.0) + f(1.0);
@@ -274,7 +343,9 @@ pub const EXACT_UNIT: f64 = 1.0 / 4096.0;
 /// support radii in `[h_lo, h_hi]` and masses in [0.5, 1.5], all exactly representable in f32.
 pub fn random_exact_particles(dim: u32, n: usize, h_lo: f64, h_hi: f64, seed: u64) -> Particles {
     let mut rng = Rng::new(seed);
-    let x = (0..n * dim as usize).map(|_| (2 * rng.below(8192) + 1) as f64 * 0.5 * EXACT_UNIT).collect();
+    let x = (0..n * dim as usize)
+        .map(|_| (2 * rng.below(4096) + 1) as f64 * 0.5 * EXACT_UNIT)
+        .collect();
     let units = |lo: f64, hi: f64, rng: &mut Rng| {
         let a = (lo / EXACT_UNIT).round() as u64;
         let b = (hi / EXACT_UNIT).round() as u64;
@@ -320,7 +391,12 @@ pub fn download_u32(backend: &mut dyn Backend, id: BufferId) -> Vec<u32> {
 }
 
 pub fn download_real(backend: &mut dyn Backend, id: BufferId) -> Vec<f64> {
-    backend.download(id).unwrap().as_real().expect("a Real or Vec buffer").to_vec()
+    backend
+        .download(id)
+        .unwrap()
+        .as_real()
+        .expect("a Real or Vec buffer")
+        .to_vec()
 }
 
 /// Particles sorted by the neighbour search and their neighbour list in CSR form.
@@ -338,7 +414,11 @@ impl NeighborFixture {
     }
     /// The largest neighbour count.
     pub fn max_neighbors(&self) -> usize {
-        self.offsets.windows(2).map(|w| (w[1] - w[0]) as usize).max().unwrap_or(0)
+        self.offsets
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as usize)
+            .max()
+            .unwrap_or(0)
     }
     /// Upload the list unchanged to `backend`.
     pub fn upload_list(&self, backend: &mut dyn Backend) -> NeighborBuffers {
@@ -443,8 +523,13 @@ pub fn positive_sum_bound(terms: usize) -> Tolerance {
 /// One named result of a test body.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Values {
-    /// Floating-point results (Real or flattened Vec), compared within tolerances.
-    Real { data: Vec<f64>, f64_bound: Tolerance },
+    /// Floating-point results (Real or flattened Vec): CPU f32 within `f64_bound` of CPU f64,
+    /// GPU within `gpu_bound` of CPU f32 (and within the sum of both of CPU f64).
+    Real {
+        data: Vec<f64>,
+        f64_bound: Tolerance,
+        gpu_bound: Tolerance,
+    },
     /// Integer results, compared exactly on every backend.
     Int(Vec<i64>),
 }
@@ -465,13 +550,25 @@ impl Outputs {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Floating-point results; CPU f32 must agree with CPU f64 within `f64_bound`.
+    /// Floating-point results; CPU f32 must agree with CPU f64 within `f64_bound`, the GPU
+    /// with CPU f32 within [`GPU_VS_CPU`].
     pub fn real(&mut self, name: impl Into<String>, data: &[f64], f64_bound: Tolerance) -> &mut Self {
+        self.real_with(name, data, f64_bound, GPU_VS_CPU)
+    }
+    /// Floating-point results with an explicit GPU bound (a reduction in another order, say).
+    pub fn real_with(
+        &mut self,
+        name: impl Into<String>,
+        data: &[f64],
+        f64_bound: Tolerance,
+        gpu_bound: Tolerance,
+    ) -> &mut Self {
         self.items.push(Output {
             name: name.into(),
             values: Values::Real {
                 data: data.to_vec(),
                 f64_bound,
+                gpu_bound,
             },
         });
         self
@@ -514,6 +611,8 @@ pub struct Deviation {
     pub at_rel: usize,
     pub max_abs: f64,
     pub at_abs: usize,
+    /// Largest |a - b| over the largest |a| (the norm-wise deviation).
+    pub max_scaled: f64,
     /// Elements outside the tolerance, with the first of them.
     pub failures: usize,
     pub first_failure: Option<(usize, f64, f64)>,
@@ -521,7 +620,7 @@ pub struct Deviation {
 }
 
 /// Compare `got` (backend `got_name`) with `want` (backend `want_name`) output by output:
-/// integers exactly, floats within `tol(f64_bound)`. Prints the largest deviations; returns the
+/// integers exactly, floats within `tol(f64_bound, gpu_bound)` of the `want` side. Prints the largest deviations; returns the
 /// description of every failure.
 pub fn compare(
     label: &str,
@@ -529,9 +628,11 @@ pub fn compare(
     want: &Outputs,
     got_name: &str,
     got: &Outputs,
-    tol: impl Fn(Tolerance) -> Tolerance,
+    tol: impl Fn(Tolerance, Tolerance) -> Tolerance,
 ) -> Vec<String> {
     let mut errors = Vec::new();
+    let mut floats: Vec<Deviation> = Vec::new();
+    let (mut int_outputs, mut int_values) = (0, 0);
     let names = |o: &Outputs| o.items.iter().map(|i| i.name.clone()).collect::<Vec<_>>();
     if names(want) != names(got) {
         errors.push(format!(
@@ -553,6 +654,8 @@ pub fn compare(
                     ));
                     continue;
                 }
+                int_outputs += 1;
+                int_values += a.len();
                 let diff: Vec<usize> = (0..a.len()).filter(|&k| a[k] != b[k]).collect();
                 if let Some(&k) = diff.first() {
                     errors.push(format!(
@@ -565,7 +668,14 @@ pub fn compare(
                     ));
                 }
             }
-            (Values::Real { data: a, f64_bound }, Values::Real { data: b, .. }) => {
+            (
+                Values::Real {
+                    data: a,
+                    f64_bound,
+                    gpu_bound,
+                },
+                Values::Real { data: b, .. },
+            ) => {
                 if a.len() != b.len() {
                     errors.push(format!(
                         "{label} `{}`: {got_name} has {} values, {want_name} {}",
@@ -575,21 +685,47 @@ pub fn compare(
                     ));
                     continue;
                 }
-                let t = tol(*f64_bound);
+                let t = tol(*f64_bound, *gpu_bound);
                 let d = deviation(&w.name, a, b, t);
-                eprintln!(
-                    "{label} `{}` ({} values): {got_name} vs {want_name}: max rel {:.3e} at [{}], max abs {:.3e} at [{}] (tolerance rel {:.2e}, abs {:.1e})",
-                    d.output, d.len, d.max_rel, d.at_rel, d.max_abs, d.at_abs, t.rel, t.abs
-                );
                 if let Some((k, x, y)) = d.first_failure {
                     errors.push(format!(
                         "{label} `{}`: {} of {} values outside rel {:.2e} / abs {:.1e}, first at [{k}]: {want_name} {x:.9e}, {got_name} {y:.9e} (max rel {:.3e})",
                         d.output, d.failures, d.len, t.rel, t.abs, d.max_rel
                     ));
                 }
+                floats.push(d);
             }
             _ => errors.push(format!("{label} `{}`: integer and float outputs mixed", w.name)),
         }
+    }
+    // One line per float output for small tests, a summary for large ones.
+    if floats.len() <= 8 {
+        for d in &floats {
+            eprintln!(
+                "{label} `{}` ({} values): {got_name} vs {want_name}: max rel {:.3e} at [{}], max abs {:.3e} \
+                 (= {:.2e} of the largest |value|) (tolerance rel {:.2e}, abs {:.1e})",
+                d.output, d.len, d.max_rel, d.at_rel, d.max_abs, d.max_scaled, d.tolerance.rel, d.tolerance.abs
+            );
+        }
+    } else {
+        let worst_rel = floats.iter().max_by(|a, b| a.max_rel.total_cmp(&b.max_rel));
+        let worst_scaled = floats.iter().max_by(|a, b| a.max_scaled.total_cmp(&b.max_scaled));
+        if let (Some(r), Some(s)) = (worst_rel, worst_scaled) {
+            eprintln!(
+                "{label}: {got_name} vs {want_name}: {} float outputs: largest elementwise rel {:.3e} (`{}`), largest \
+                 |difference| / largest |value| {:.3e} (`{}`)",
+                floats.len(),
+                r.max_rel,
+                r.output,
+                s.max_scaled,
+                s.output
+            );
+        }
+    }
+    if int_outputs > 0 {
+        eprintln!(
+            "{label}: {got_name} vs {want_name}: {int_outputs} integer outputs ({int_values} values) compared exactly"
+        );
     }
     errors
 }
@@ -603,6 +739,7 @@ pub fn deviation(name: &str, a: &[f64], b: &[f64], t: Tolerance) -> Deviation {
         at_rel: 0,
         max_abs: 0.0,
         at_abs: 0,
+        max_scaled: 0.0,
         failures: 0,
         first_failure: None,
         tolerance: t,
@@ -628,6 +765,8 @@ pub fn deviation(name: &str, a: &[f64], b: &[f64], t: Tolerance) -> Deviation {
             }
         }
     }
+    let largest = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    d.max_scaled = if largest > 0.0 { d.max_abs / largest } else { d.max_abs };
     d
 }
 
@@ -637,8 +776,8 @@ pub type Body = fn(&mut dyn Backend, u32) -> Outputs;
 /// Run `body` on backend `sel` (and on the backends it is compared with) in 2-D and 3-D:
 /// - `cpu-f64`: the body alone (its own assertions, e.g. against analytic values);
 /// - `cpu`: CPU f32 against CPU f64 within each output's f64 bound;
-/// - `gpu`: GPU against CPU f32 within [`GPU_VS_CPU`] and against CPU f64 within the f64
-///   bound plus [`GPU_VS_CPU`]; skipped (returns) without an adapter unless
+/// - `gpu`: GPU against CPU f32 within each output's GPU bound ([`GPU_VS_CPU`] by default)
+///   and against CPU f64 within the sum of both bounds; skipped (returns) without an adapter unless
 ///   `ADASPH_REQUIRE_GPU=1`.
 pub fn run_cross(test: &str, sel: BackendSelector, body: Body) {
     let run = |s: BackendSelector, dim: u32| -> Option<Outputs> {
@@ -656,7 +795,7 @@ pub fn run_cross(test: &str, sel: BackendSelector, body: Body) {
             BackendSelector::Cpu => {
                 let reference = run(BackendSelector::CpuF64, dim).unwrap();
                 let got = run(BackendSelector::Cpu, dim).unwrap();
-                errors.extend(compare(&label, "cpu-f64", &reference, "cpu", &got, |b| b));
+                errors.extend(compare(&label, "cpu-f64", &reference, "cpu", &got, |f, _| f));
             }
             BackendSelector::Gpu => {
                 let Some(mut gpu) = test_backend(BackendSelector::Gpu, dim) else {
@@ -667,8 +806,8 @@ pub fn run_cross(test: &str, sel: BackendSelector, body: Body) {
                 drop(gpu);
                 let cpu = run(BackendSelector::Cpu, dim).unwrap();
                 let reference = run(BackendSelector::CpuF64, dim).unwrap();
-                errors.extend(compare(&label, "cpu", &cpu, "gpu", &got, |_| GPU_VS_CPU));
-                errors.extend(compare(&label, "cpu-f64", &reference, "gpu", &got, |b| b.plus(GPU_VS_CPU)));
+                errors.extend(compare(&label, "cpu", &cpu, "gpu", &got, |_, g| g));
+                errors.extend(compare(&label, "cpu-f64", &reference, "gpu", &got, |f, g| f.plus(g)));
             }
         }
     }
@@ -709,4 +848,60 @@ macro_rules! cross_backend {
             }
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn compare_reports_differences() {
+        let mut a = Outputs::new();
+        a.ints("keys", &[1u32, 2, 3]).real("rho", &[1000.0, 0.0], F32_VS_F64);
+        let same = a.clone();
+        assert!(compare("t", "a", &a, "b", &same, |f, _| f).is_empty());
+
+        let mut b = Outputs::new();
+        b.ints("keys", &[1u32, 2, 4])
+            .real("rho", &[1000.0 * (1.0 + 1e-3), 5e-7], F32_VS_F64);
+        let errors = compare("t", "a", &a, "b", &b, |f, _| f);
+        assert_eq!(errors.len(), 2, "{errors:?}");
+        assert!(
+            errors[0].contains("`keys`") && errors[0].contains("[2]"),
+            "{}",
+            errors[0]
+        );
+        assert!(
+            errors[1].contains("`rho`") && errors[1].contains("1 of 2"),
+            "{}",
+            errors[1]
+        );
+
+        let mut c = Outputs::new();
+        c.ints("other", &[1u32, 2, 3]);
+        assert_eq!(compare("t", "a", &a, "c", &c, |f, _| f).len(), 1);
+    }
+
+    #[test]
+    fn tolerance_and_nan() {
+        assert!(GPU_VS_CPU.allows(1.0, 1.0 + 9e-6));
+        assert!(!GPU_VS_CPU.allows(1.0, 1.0 + 2e-5));
+        assert!(GPU_VS_CPU.allows(0.0, 9e-7));
+        let d = deviation("x", &[f64::NAN, 1.0], &[f64::NAN, 1.0], Tolerance::EXACT);
+        assert_eq!(d.failures, 0);
+        let d = deviation("x", &[f64::NAN], &[1.0], GPU_VS_CPU);
+        assert_eq!(d.failures, 1);
+    }
+
+    #[test]
+    fn registry_has_no_duplicates() {
+        let k = all_kernels();
+        for (i, a) in k.iter().enumerate() {
+            assert!(
+                !k[i + 1..].iter().any(|b| std::ptr::eq(*a, *b)),
+                "`{}` is listed twice",
+                a.name
+            );
+        }
+    }
 }

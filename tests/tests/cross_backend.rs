@@ -10,12 +10,17 @@
 //!   hashes, buckets, counts and lists are compared exactly, and also against host-side
 //!   computations written here.
 //! - The density of a lattice's interior particles is checked on every backend against
-//!   rho0 dx^d sum_k W(|k| dx, H), with W written here from Dehnen & Aly's Table 1.
+//!   rho0 dx^d sum_k W(|k| dx, H), with W written here from Dehnen & Aly's Table 1; `w`,
+//!   `grad_w` and `dw_dh` against derivatives of that W.
+//! - `every_kernel_on_random_inputs` sweeps every other kernel of the registry with random
+//!   inputs (norm-wise bounds, see `sweep_bounds`); kernels it cannot feed (index arrays,
+//!   scatter targets) must be listed in `DEDICATED` with the test that covers them.
 //!
 //! Run with `--nocapture` to see the adapter and the largest deviations.
 
 use adasph_runtime::{
-    Backend, BufferId, ElemType, HostData, KernelLaunch, NeighborBuffers, ParamValue, ParticleSet, SphKernelKind,
+    Backend, BackendSelector, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParamKind,
+    ParamMeta, ParamValue, ParticleSet, SdfPrimitive, SdfScene, SphKernelKind, kernel,
 };
 use adasph_solvers::density::density;
 use adasph_solvers::neighbors::cell_structure::{EMPTY_BUCKET, hash_cells, mark_runs, write_buckets, write_cells};
@@ -23,8 +28,9 @@ use adasph_solvers::neighbors::grid::{cell_keys, max_support};
 use adasph_solvers::neighbors::neighbor_list::neighbor_pass;
 use adasph_solvers::neighbors::{CellGrid, NeighborSearch};
 use adasph_tests::{
-    NeighborFixture, Outputs, Particles, Rng, Tolerance, cross_backend, download_real, download_u32, lattice,
-    lattice_sum, make_set, neighbors_on_cpu_f64, positive_sum_bound, random_exact_particles, reference_w_integral,
+    NeighborFixture, Outputs, Particles, Rng, Tolerance, all_kernels, cross_backend, download_real, download_u32,
+    lattice, lattice_sum, make_set, neighbors_on_cpu_f64, positive_sum_bound, random_exact_particles, reference_dw_dh,
+    reference_grad_w_over_r, reference_w, reference_w_integral, upload_u32,
 };
 
 const SPH_KINDS: [SphKernelKind; 2] = [SphKernelKind::WendlandC4, SphKernelKind::CubicSpline];
@@ -47,7 +53,10 @@ fn run_density(backend: &mut dyn Backend, fx: &NeighborFixture) -> Vec<f64> {
         ],
     );
     let nb = fx.upload_list(backend);
-    KernelLaunch::new(&density, &set).neighbors(None, nb).run(backend).unwrap();
+    KernelLaunch::new(&density, &set)
+        .neighbors(None, nb)
+        .run(backend)
+        .unwrap();
     let rho = set.download(backend, "rho").unwrap().as_real().unwrap().to_vec();
     backend.free(nb.offsets);
     backend.free(nb.list);
@@ -107,22 +116,36 @@ cross_backend!(density_on_a_lattice, |backend: &mut dyn Backend, dim| -> Outputs
                 fx.max_neighbors(),
                 dx.powi(dim as i32) * sum
             );
-            out.real(format!("rho {kind:?} H={ratio}dx"), &rho, positive_sum_bound(fx.max_neighbors()));
+            out.real(
+                format!("rho {kind:?} H={ratio}dx"),
+                &rho,
+                positive_sum_bound(fx.max_neighbors()),
+            );
         }
     }
     out
 });
 
-cross_backend!(density_of_random_particles, |backend: &mut dyn Backend, dim| -> Outputs {
+cross_backend!(density_of_random_particles, |backend: &mut dyn Backend,
+                                             dim|
+ -> Outputs {
     // Random positions, masses and supports (a spread of 1 to 2): no lattice symmetry hides a
     // difference in the order of summation.
     let mut out = Outputs::new();
-    let (n, h_lo, h_hi) = if dim == 2 { (3000, 0.03, 0.06) } else { (3000, 0.08, 0.16) };
+    let (n, h_lo, h_hi) = if dim == 2 {
+        (3000, 0.03, 0.06)
+    } else {
+        (3000, 0.08, 0.16)
+    };
     let fx = neighbors_on_cpu_f64(&random_exact_particles(dim, n, h_lo, h_hi, 17 + dim as u64));
     for kind in SPH_KINDS {
         backend.set_sph_kernel(kind);
         let rho = run_density(backend, &fx);
-        assert!(rho.iter().all(|r| r.is_finite() && *r > 0.0), "{}: density not positive", backend.selector());
+        assert!(
+            rho.iter().all(|r| r.is_finite() && *r > 0.0),
+            "{}: density not positive",
+            backend.selector()
+        );
         out.real(format!("rho {kind:?}"), &rho, positive_sum_bound(fx.max_neighbors()));
     }
     out
@@ -132,6 +155,7 @@ cross_backend!(max_support_reduction, |backend: &mut dyn Backend, dim| -> Output
     // Sizes around the workgroup size (64) and its square, the maximum at the first, the last
     // or a random element; one set of negative values (the identity of max is not 0).
     let mut out = Outputs::new();
+    let mut maxima = Vec::new();
     let mut rng = Rng::new(99);
     let d = dim as usize;
     for (case, &n) in [1usize, 2, 63, 64, 65, 1000, 4095, 4096, 4097, 5000].iter().enumerate() {
@@ -161,10 +185,11 @@ cross_backend!(max_support_reduction, |backend: &mut dyn Backend, dim| -> Output
                 "{} {dim}-D: max of {n} values (largest at {at})",
                 backend.selector()
             );
-            out.reduced(format!("max_support n={n} at={at}"), &got, Tolerance::EXACT);
+            maxima.push(got.as_real().unwrap());
             set.free(backend);
         }
     }
+    out.real("max_support of 30 sets", &maxima, Tolerance::EXACT);
     out
 });
 
@@ -222,8 +247,8 @@ fn neighbor_pass_launch(
     count: BufferId,
     offsets_and_list: Option<(BufferId, BufferId)>,
 ) {
-    let dummy = alloc_u32(backend, 1);
-    let (offsets, list) = offsets_and_list.unwrap_or((dummy, dummy));
+    let dummies = [alloc_u32(backend, 1), alloc_u32(backend, 1)];
+    let (offsets, list) = offsets_and_list.unwrap_or((dummies[0], dummies[1]));
     let [cell_begin, cell_key, cell_hash_sorted, cell_by_hash, bucket_begin] = tables;
     KernelLaunch::new(&neighbor_pass, set)
         .buffer("target_x", set.buffer("x").unwrap())
@@ -244,7 +269,9 @@ fn neighbor_pass_launch(
         .buffer("list", list)
         .run(backend)
         .unwrap();
-    backend.free(dummy);
+    for b in dummies {
+        backend.free(b);
+    }
 }
 
 cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outputs {
@@ -255,7 +282,6 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     let sel = backend.selector();
     let p = search_particles(dim);
     let n = p.len();
-    let d = dim as usize;
     let mut set = make_set(
         backend,
         "fluid",
@@ -300,7 +326,8 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     set.gather_all(backend, perm).unwrap();
     let xs = set.download(backend, "x").unwrap();
     let hs = set.download(backend, "h").unwrap();
-    out.host("gather x", &xs, Tolerance::EXACT).host("gather h", &hs, Tolerance::EXACT);
+    out.host("gather x", &xs, Tolerance::EXACT)
+        .host("gather h", &hs, Tolerance::EXACT);
     let sp = Particles {
         dim,
         x: xs.as_real().unwrap().to_vec(),
@@ -335,7 +362,8 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         acc += starts[i];
     }
     assert_eq!((cells as u32, ranks[n]), (acc, acc), "{sel}: scan total");
-    out.ints("exclusive_scan.total", &[cells as u32]).ints("exclusive_scan.out", &ranks);
+    out.ints("exclusive_scan.total", &[cells as u32])
+        .ints("exclusive_scan.out", &ranks);
 
     // write_cells.
     let cell_begin = alloc_u32(backend, cells + 1);
@@ -354,9 +382,13 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     for c in 0..cells {
         let (a, b) = (begin[c] as usize, begin[c + 1] as usize);
         assert!(a < b, "{sel}: cell {c} is empty");
-        assert!(sorted[a..b].iter().all(|&k| k == ckey[c]), "{sel}: cell {c} holds other keys");
+        assert!(
+            sorted[a..b].iter().all(|&k| k == ckey[c]),
+            "{sel}: cell {c} holds other keys"
+        );
     }
-    out.ints("write_cells.cell_begin", &begin).ints("write_cells.cell_key", &ckey);
+    out.ints("write_cells.cell_begin", &begin)
+        .ints("write_cells.cell_key", &ckey);
 
     // hash_cells.
     let table_size = (2 * cells).next_power_of_two().max(2);
@@ -380,7 +412,8 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     backend.sort_by_key(hash, by_hash, cells, table_bits).unwrap();
     let hash_sorted = download_u32(backend, hash)[..cells].to_vec();
     let by_hash_v = download_u32(backend, by_hash)[..cells].to_vec();
-    out.ints("sort_by_key.hash", &hash_sorted).ints("sort_by_key.cell_by_hash", &by_hash_v);
+    out.ints("sort_by_key.hash", &hash_sorted)
+        .ints("sort_by_key.cell_by_hash", &by_hash_v);
     let buckets = alloc_u32(backend, table_size);
     backend.fill(buckets, ParamValue::U32(EMPTY_BUCKET)).unwrap();
     KernelLaunch::new(&write_buckets, &set)
@@ -391,7 +424,10 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         .unwrap();
     let bucket_begin = download_u32(backend, buckets)[..table_size].to_vec();
     for (b, &first) in bucket_begin.iter().enumerate() {
-        let host = hash_sorted.iter().position(|&h| h as usize == b).map_or(EMPTY_BUCKET, |k| k as u32);
+        let host = hash_sorted
+            .iter()
+            .position(|&h| h as usize == b)
+            .map_or(EMPTY_BUCKET, |k| k as u32);
         assert_eq!(first, host, "{sel}: write_buckets, bucket {b}");
     }
     out.ints("write_buckets.bucket_begin", &bucket_begin);
@@ -408,8 +444,13 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     neighbor_pass_launch(backend, &set, &grid, tables, shift, cells, count, Some((offsets, list)));
     let offs = download_u32(backend, offsets)[..n + 1].to_vec();
     let lst = download_u32(backend, list)[..pairs].to_vec();
-    assert_eq!(download_u32(backend, count)[..n], counts[..], "{sel}: the two passes count alike");
-    out.ints("neighbor_pass.offsets", &offs).ints("neighbor_pass.list", &lst);
+    assert_eq!(
+        download_u32(backend, count)[..n],
+        counts[..],
+        "{sel}: the two passes count alike"
+    );
+    out.ints("neighbor_pass.offsets", &offs)
+        .ints("neighbor_pass.list", &lst);
 
     let brute = brute_force(&sp);
     for (i, want) in brute.iter().enumerate() {
@@ -422,11 +463,12 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
          {:.1} neighbours on average",
         pairs as f64 / n as f64
     );
-    let _ = d;
     out
 });
 
-cross_backend!(neighbor_search_end_to_end, |backend: &mut dyn Backend, dim| -> Outputs {
+cross_backend!(neighbor_search_end_to_end, |backend: &mut dyn Backend,
+                                            dim|
+ -> Outputs {
     // `NeighborSearch::update` from the same unsorted particles: the same order, cells and
     // lists on every backend; a second update of the sorted set changes nothing.
     let mut out = Outputs::new();
@@ -447,16 +489,30 @@ cross_backend!(neighbor_search_end_to_end, |backend: &mut dyn Backend, dim| -> O
         let lst = download_u32(backend, list)[..stats.pairs].to_vec();
         let xs = download_real(backend, set.buffer("x").unwrap());
         if let Some((o, l, x)) = &previous {
-            assert_eq!((o, l, x), (&offs, &lst, &xs), "{sel}: a second update changed the sorted set");
+            assert_eq!(
+                (o, l, x),
+                (&offs, &lst, &xs),
+                "{sel}: a second update changed the sorted set"
+            );
             continue;
         }
         assert_eq!(offs[n] as usize, stats.pairs, "{sel}: pairs");
         out.real("sorted x", &xs, Tolerance::EXACT);
-        out.real("sorted h", &download_real(backend, set.buffer("h").unwrap()), Tolerance::EXACT);
+        out.real(
+            "sorted h",
+            &download_real(backend, set.buffer("h").unwrap()),
+            Tolerance::EXACT,
+        );
         out.ints("offsets", &offs).ints("list", &lst);
         out.ints(
             "stats (particles, cells, table, pairs)",
-            &[stats.particles, stats.occupied_cells, stats.hash_table_size, stats.pairs].map(|v| v as i64),
+            &[
+                stats.particles,
+                stats.occupied_cells,
+                stats.hash_table_size,
+                stats.pairs,
+            ]
+            .map(|v| v as i64),
         );
         out.real("stats cell_size", &[stats.cell_size], Tolerance::EXACT);
         eprintln!("neighbor_search_end_to_end {sel} {dim}-D, update {update}: {stats:?}");
@@ -464,5 +520,468 @@ cross_backend!(neighbor_search_end_to_end, |backend: &mut dyn Backend, dim| -> O
     }
     search.release(backend);
     set.free(backend);
+    out
+});
+
+/// The scene's SPH kernel function and its derivatives at `r = x[i]` (a test-only kernel: not
+/// part of the project, so not in the registry).
+#[kernel]
+pub fn sph_functions(x: Field<Vec>, h: Field<Real>, w_val: Out<Real>, grad_val: Out<Vec>, dw_dh_val: Out<Real>) {
+    w_val[i] = w(x[i], h[i]);
+    grad_val[i] = grad_w(x[i], h[i]);
+    dw_dh_val[i] = dw_dh(x[i], h[i]);
+}
+
+/// `r` vectors with |r| / h spread over [0, 1.1], including r = 0 and |r| = h exactly.
+fn sph_function_points(dim: u32) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = Rng::new(1234 + dim as u64);
+    let d = dim as usize;
+    let n = 2000;
+    let mut x = Vec::with_capacity(n * d);
+    let mut h = Vec::with_capacity(n);
+    for k in 0..n {
+        let hk = (64 + rng.below(64)) as f64 / 1024.0;
+        let q = match k {
+            0 => 0.0,
+            1 => 1.0,
+            2 => 0.5,
+            _ => 1.1 * rng.unit(),
+        };
+        // A random direction (the x axis for |r| = h), scaled to |r| = q h and rounded to f32.
+        let mut dir: Vec<f64> = (0..d).map(|_| rng.unit() - 0.5).collect();
+        if k == 1 {
+            dir = (0..d).map(|c| if c == 0 { 1.0 } else { 0.0 }).collect();
+        }
+        let norm = dir.iter().map(|c| c * c).sum::<f64>().sqrt().max(1e-12);
+        x.extend(dir.iter().map(|c| ((c / norm * q * hk) as f32) as f64));
+        h.push(hk);
+    }
+    (x, h)
+}
+
+/// The kernel functions on one backend, scaled to be O(1): W h^d, grad W h^(d+1), dW/dh h^(d+1).
+fn sph_function_values(backend: &mut dyn Backend, kind: SphKernelKind) -> [Vec<f64>; 3] {
+    let dim = backend.dim();
+    let (x, h) = sph_function_points(dim);
+    let n = h.len();
+    let set = make_set(
+        backend,
+        "points",
+        &[
+            ("x", HostData::Vec(x)),
+            ("h", HostData::Real(h.clone())),
+            ("w_val", HostData::Real(vec![0.0; n])),
+            ("grad_val", HostData::Vec(vec![0.0; n * dim as usize])),
+            ("dw_dh_val", HostData::Real(vec![0.0; n])),
+        ],
+    );
+    backend.set_sph_kernel(kind);
+    KernelLaunch::new(&sph_functions, &set).run(backend).unwrap();
+    let get = |b: &mut dyn Backend, f: &str| set.download(b, f).unwrap().as_real().unwrap().to_vec();
+    let d = dim as i32;
+    let mut w = get(backend, "w_val");
+    let mut g = get(backend, "grad_val");
+    let mut s = get(backend, "dw_dh_val");
+    for i in 0..n {
+        w[i] *= h[i].powi(d);
+        s[i] *= h[i].powi(d + 1);
+        for c in &mut g[i * dim as usize..(i + 1) * dim as usize] {
+            *c *= h[i].powi(d + 1);
+        }
+    }
+    set.free(backend);
+    [w, g, s]
+}
+
+/// Check scaled values against the test's own derivatives of Dehnen & Aly's W; returns the
+/// largest absolute deviation of (W, grad W, dW/dh), which are O(1) after scaling.
+fn check_sph_functions(sel: BackendSelector, dim: u32, kind: SphKernelKind, v: &[Vec<f64>; 3], tol: f64) -> [f64; 3] {
+    let (x, h) = sph_function_points(dim);
+    let d = dim as usize;
+    let mut worst = [0.0f64; 3];
+    for i in 0..h.len() {
+        let r = &x[i * d..(i + 1) * d];
+        let len = r.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let hd = h[i].powi(dim as i32);
+        let want_w = reference_w(kind, dim, len, h[i]) * hd;
+        let want_s = reference_dw_dh(kind, dim, len, h[i]) * hd * h[i];
+        let gr = reference_grad_w_over_r(kind, dim, len, h[i]) * hd * h[i];
+        let dev_w = (v[0][i] - want_w).abs();
+        let dev_s = (v[2][i] - want_s).abs();
+        let dev_g = (0..d).map(|c| (v[1][i * d + c] - gr * r[c]).abs()).fold(0.0, f64::max);
+        // Within rounding of |r| = h the backends may decide the support either way.
+        let near_edge = (len / h[i] - 1.0).abs() < 1e-6;
+        let scale = |want: f64| tol * want.abs().max(1.0);
+        if !near_edge {
+            assert!(
+                dev_w <= scale(want_w),
+                "{sel} {dim}-D {kind:?}: W(|r| = {len}, h = {}) h^d = {}, want {want_w}",
+                h[i],
+                v[0][i]
+            );
+            assert!(
+                dev_g <= scale(gr * len),
+                "{sel} {dim}-D {kind:?}: grad W(|r| = {len}, h = {}) off by {dev_g}",
+                h[i]
+            );
+            assert!(
+                dev_s <= scale(want_s),
+                "{sel} {dim}-D {kind:?}: dW/dh(|r| = {len}, h = {}) h^(d+1) = {}, want {want_s}",
+                h[i],
+                v[2][i]
+            );
+        }
+        worst = [worst[0].max(dev_w), worst[1].max(dev_g), worst[2].max(dev_s)];
+    }
+    worst
+}
+
+fn sph_tolerance(sel: BackendSelector) -> f64 {
+    if sel == BackendSelector::CpuF64 { 1e-9 } else { 2e-5 }
+}
+
+cross_backend!(sph_kernel_functions, |backend: &mut dyn Backend, dim| -> Outputs {
+    // w, grad_w and dw_dh of the scene's kernel function, against the test's own formulas
+    // (differentiated from Dehnen & Aly's w(q) here) and across backends.
+    let mut out = Outputs::new();
+    let sel = backend.selector();
+    for kind in SPH_KINDS {
+        let v = sph_function_values(backend, kind);
+        let worst = check_sph_functions(sel, dim, kind, &v, sph_tolerance(sel));
+        eprintln!(
+            "sph_kernel_functions {sel} {dim}-D {kind:?}: max |deviation| from the reference (scaled by h^d, h^(d+1)): \
+             W {:.2e}, grad W {:.2e}, dW/dh {:.2e}",
+            worst[0], worst[1], worst[2]
+        );
+        // f32 against f64: 64 u of the output's largest magnitude (dW/dh and the polynomial
+        // tails cancel, so an element's own magnitude is no measure of its rounding).
+        let t = |data: &[f64]| {
+            let scale = data.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            Tolerance {
+                rel: 64.0 * adasph_tests::F32_UNIT_ROUNDOFF,
+                abs: 64.0 * adasph_tests::F32_UNIT_ROUNDOFF * scale,
+            }
+        };
+        out.real(format!("{kind:?} W h^d"), &v[0], t(&v[0]));
+        out.real(format!("{kind:?} grad W h^(d+1)"), &v[1], t(&v[1]));
+        out.real(format!("{kind:?} dW/dh h^(d+1)"), &v[2], t(&v[2]));
+    }
+    out
+});
+
+// ---------------------------------------------------------------------------------------
+// Every kernel of the registry on every backend
+// ---------------------------------------------------------------------------------------
+
+/// Kernels whose inputs are index tables or that scatter to computed indices: only the host
+/// code that launches them can build valid inputs, so each has a dedicated test (named
+/// here) instead of the generic sweep. A new kernel with `Array<u32>`/`Array<i32>` or
+/// `Scatter` parameters must be added here with its test, or
+/// `every_kernel_is_swept_or_has_a_dedicated_test` fails.
+const DEDICATED: &[(&str, &str)] = &[
+    ("cell_keys", "cell_structure_kernels"),
+    ("mark_runs", "cell_structure_kernels"),
+    ("write_cells", "cell_structure_kernels"),
+    ("hash_cells", "cell_structure_kernels"),
+    ("write_buckets", "cell_structure_kernels"),
+    ("neighbor_pass", "cell_structure_kernels"),
+];
+
+/// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or
+/// `Vec` arrays are filled with random values; index arrays and scatter targets cannot be.
+fn sweepable(k: &KernelMeta) -> bool {
+    k.params.iter().all(|p| match p.kind {
+        ParamKind::Scatter => false,
+        ParamKind::Array => matches!(p.ty, ElemType::Real | ElemType::Vec),
+        _ => true,
+    })
+}
+
+#[test]
+fn every_kernel_is_swept_or_has_a_dedicated_test() {
+    let kernels = all_kernels();
+    for k in &kernels {
+        let dedicated = DEDICATED.iter().any(|(n, _)| *n == k.name);
+        assert!(
+            sweepable(k) || dedicated,
+            "kernel `{}` has index-array or scatter parameters: give it a dedicated cross-backend test and list \
+             it in DEDICATED (tests/tests/cross_backend.rs)",
+            k.name
+        );
+    }
+    for (name, _) in DEDICATED {
+        assert!(
+            kernels.iter().any(|k| k.name == *name),
+            "DEDICATED names `{name}`, which is not a kernel"
+        );
+    }
+}
+
+/// FNV-1a: a seed from a name, the same on every backend and platform.
+fn seed_of(parts: &[&str]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for p in parts {
+        for b in p.bytes().chain([0]) {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// `len` random values of `ty` (flattened), exact in f32: Real in [0.5, 1.5], Vec components
+/// in [-1, 1] (multiples of 2^-12), u32 in 0..4, i32 in -2..=2.
+fn random_column(ty: ElemType, len: usize, dim: u32, seed: u64) -> HostData {
+    let mut rng = Rng::new(seed);
+    let mut unit = |lo: i64, hi: i64| (lo + rng.below((hi - lo + 1) as u64) as i64) as f64 / 4096.0;
+    match ty {
+        ElemType::Real => HostData::Real((0..len).map(|_| unit(2048, 6144)).collect()),
+        ElemType::Vec => HostData::Vec((0..len * dim as usize).map(|_| unit(-4096, 4096)).collect()),
+        ElemType::U32 => HostData::U32((0..len).map(|_| (unit(0, 3) * 4096.0) as u32).collect()),
+        ElemType::I32 => HostData::I32((0..len).map(|_| (unit(-2, 2) * 4096.0) as i32).collect()),
+    }
+}
+
+fn random_param(ty: ElemType, seed: u64) -> ParamValue {
+    let mut rng = Rng::new(seed);
+    let mut unit = |lo: i64, hi: i64| (lo + rng.below((hi - lo + 1) as u64) as i64) as f64 / 4096.0;
+    match ty {
+        ElemType::Real => ParamValue::Real(unit(2048, 6144)),
+        ElemType::Vec => ParamValue::Vec([unit(-4096, 4096), unit(-4096, 4096), unit(-4096, 4096)]),
+        ElemType::U32 => ParamValue::U32(1 + rng.below(3) as u32),
+        ElemType::I32 => ParamValue::I32(rng.below(5) as i32 - 2),
+    }
+}
+
+/// A scene boundary with every primitive kind, so that `sdf` and `sdf_grad` are exercised.
+fn sweep_sdf() -> SdfScene {
+    SdfScene {
+        primitives: vec![
+            SdfPrimitive::Box {
+                center: [0.5; 3],
+                half_extents: [0.55; 3],
+                inverted: true,
+            },
+            SdfPrimitive::Sphere {
+                center: [0.3, 0.6, 0.5],
+                radius: 0.15,
+                inverted: false,
+            },
+            SdfPrimitive::Plane {
+                point: [0.0, 0.1, 0.0],
+                normal: [0.2, 1.0, 0.1],
+            },
+            SdfPrimitive::Cylinder {
+                center: [0.7, 0.3, 0.5],
+                axis: [0.0, 0.0, 1.0],
+                radius: 0.1,
+                half_length: 0.3,
+                inverted: false,
+            },
+        ],
+    }
+}
+
+/// The per-particle column of parameter `p` for the particles `ps` (positions, supports and
+/// masses by name: `x`/`*_x`, `h`/`*_h`, `m`/`*_m`; `Out` zero; everything else random).
+fn sweep_column(k: &KernelMeta, p: &ParamMeta, ps: &Particles, dim: u32) -> HostData {
+    let n = ps.len();
+    let is = |base: &str| p.name == base || p.name.ends_with(&format!("_{base}"));
+    match (p.kind, p.ty) {
+        (ParamKind::Out, ty) => zeros(ty, n, dim),
+        (_, ElemType::Vec) if is("x") => HostData::Vec(ps.x.clone()),
+        (_, ElemType::Real) if is("h") => HostData::Real(ps.h.clone()),
+        (_, ElemType::Real) if is("m") => HostData::Real(ps.m.clone()),
+        (_, ty) => random_column(ty, n, dim, seed_of(&[k.name, p.name, p.set.unwrap_or("")])),
+    }
+}
+
+/// `len` zeros of `ty` (flattened).
+fn zeros(ty: ElemType, len: usize, dim: u32) -> HostData {
+    match ty {
+        ElemType::Real => HostData::Real(vec![0.0; len]),
+        ElemType::Vec => HostData::Vec(vec![0.0; len * dim as usize]),
+        ElemType::U32 => HostData::U32(vec![0; len]),
+        ElemType::I32 => HostData::I32(vec![0; len]),
+    }
+}
+
+/// Host brute-force neighbours of every particle of `a` among the particles of `b`
+/// (|x_a - x_b| < (h_a + h_b) / 2, in index order): the list of a second set.
+fn cross_neighbors(a: &Particles, b: &Particles) -> (Vec<u32>, Vec<u32>) {
+    let mut offsets = vec![0u32];
+    let mut list = Vec::new();
+    for i in 0..a.len() {
+        for j in 0..b.len() {
+            let d2: f64 = a.pos(i).iter().zip(b.pos(j)).map(|(p, q)| (p - q) * (p - q)).sum();
+            let hij = 0.5 * (a.h[i] + b.h[j]);
+            if d2 < hij * hij {
+                list.push(j as u32);
+            }
+        }
+        offsets.push(list.len() as u32);
+    }
+    (offsets, list)
+}
+
+/// Norm-wise bounds of the sweep, relative to the output's largest magnitude `scale`: a
+/// kernel with random inputs may cancel (signed sums, differences of nearby values), so an
+/// element's own magnitude is no measure of its rounding; the largest element's is.
+/// f32 against f64: 1e-4 scale, the GPU against CPU f32: 1e-5 scale (the working bound).
+/// A wrong expression on one backend is off by O(1) of the scale.
+fn sweep_bounds(data: &[f64]) -> (Tolerance, Tolerance) {
+    let scale = data.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-30);
+    (
+        Tolerance {
+            rel: 64.0 * adasph_tests::F32_UNIT_ROUNDOFF,
+            abs: 1e-4 * scale,
+        },
+        Tolerance {
+            rel: 1e-5,
+            abs: 1e-5 * scale,
+        },
+    )
+}
+
+cross_backend!(every_kernel_on_random_inputs, |backend: &mut dyn Backend,
+                                               dim|
+ -> Outputs {
+    // Every kernel of the registry that the sweep can feed, with random inputs (exact in f32),
+    // the neighbour list built once on cpu-f64, a second set with a host-built list, and an
+    // SDF scene with every primitive; both SPH kernel functions.
+    let mut out = Outputs::new();
+    let sel = backend.selector();
+    let own = neighbors_on_cpu_f64(&random_exact_particles(dim, 1500, 0.08, 0.12, 71));
+    let other = random_exact_particles(dim, 800, 0.08, 0.12, 72);
+    let (other_offsets, other_list) = cross_neighbors(&own.particles, &other);
+    backend.set_sdf(&sweep_sdf()).unwrap();
+    let n = own.particles.len();
+    let mut swept = Vec::new();
+    for sph in SPH_KINDS {
+        backend.set_sph_kernel(sph);
+        for k in all_kernels()
+            .into_iter()
+            .filter(|k| sweepable(k) && !DEDICATED.iter().any(|(d, _)| *d == k.name))
+        {
+            let columns: Vec<(&str, HostData)> = k
+                .params
+                .iter()
+                .filter(|p| p.set.is_none() && matches!(p.kind, ParamKind::Field | ParamKind::Out | ParamKind::InOut))
+                .map(|p| (p.name, sweep_column(k, p, &own.particles, dim)))
+                .collect();
+            let set = make_set(backend, "fluid", &columns);
+            let mut tags: Vec<&str> = k.params.iter().filter_map(|p| p.set).collect();
+            tags.extend(k.neighbor_sets.iter().flatten());
+            tags.sort();
+            tags.dedup();
+            let others: Vec<(&str, ParticleSet)> = tags
+                .iter()
+                .map(|&tag| {
+                    let cols: Vec<(&str, HostData)> = k
+                        .params
+                        .iter()
+                        .filter(|p| p.set == Some(tag))
+                        .map(|p| (p.name, sweep_column(k, p, &other, dim)))
+                        .collect();
+                    let cols = if cols.is_empty() {
+                        vec![("x", HostData::Vec(other.x.clone()))]
+                    } else {
+                        cols
+                    };
+                    (tag, make_set(backend, tag, &cols))
+                })
+                .collect();
+            let mut launch = KernelLaunch::new(k, &set);
+            let mut buffers = Vec::new();
+            for p in k.params {
+                match p.kind {
+                    ParamKind::Param => {
+                        launch = launch.param(p.name, random_param(p.ty, seed_of(&[k.name, p.name])));
+                    }
+                    ParamKind::Array => {
+                        let data = random_column(p.ty, 4 * n.max(256), dim, seed_of(&[k.name, p.name]));
+                        let id = backend.alloc(p.ty, data.len(dim)).unwrap();
+                        backend.upload(id, &data).unwrap();
+                        buffers.push(id);
+                        launch = launch.buffer(p.name, id);
+                    }
+                    _ => {}
+                }
+            }
+            for (tag, s) in &others {
+                launch = launch.other_set(tag, s);
+            }
+            for tag in k.neighbor_sets {
+                let nb = match tag {
+                    None => own.upload_list(backend),
+                    Some(_) => NeighborBuffers {
+                        offsets: upload_u32(backend, &other_offsets),
+                        list: upload_u32(backend, &other_list),
+                    },
+                };
+                buffers.extend([nb.offsets, nb.list]);
+                launch = launch.neighbors(*tag, nb);
+            }
+            let reduced = launch
+                .run(backend)
+                .unwrap_or_else(|e| panic!("{sel} {dim}-D: `{}`: {e}", k.name));
+            let label = |what: &str| format!("{} {sph:?} {what}", k.name);
+            if let Some(r) = k.reduce {
+                let v = reduced.as_real().map(|x| vec![x]).or_else(|| match &reduced {
+                    adasph_runtime::ReduceValue::Vec(v) => Some(v.clone()),
+                    _ => None,
+                });
+                match v {
+                    Some(v) => {
+                        // A sum is reduced in another order on each backend: (n - 1) u of the
+                        // sum of |terms|, bounded here by n u of the largest-magnitude scale.
+                        let order = if r.op == adasph_runtime::ReduceOp::Sum {
+                            n as f64
+                        } else {
+                            1.0
+                        };
+                        let (f, g) = sweep_bounds(&v);
+                        let widen = |t: Tolerance| Tolerance {
+                            rel: t.rel.max(order * 2.0 * adasph_tests::F32_UNIT_ROUNDOFF),
+                            abs: t.abs,
+                        };
+                        out.real_with(label("reduce"), &v, widen(f), widen(g));
+                    }
+                    None => {
+                        out.reduced(label("reduce"), &reduced, Tolerance::EXACT);
+                    }
+                }
+            }
+            for p in k
+                .params
+                .iter()
+                .filter(|p| matches!(p.kind, ParamKind::Out | ParamKind::InOut))
+            {
+                let data = set.download(backend, p.name).unwrap();
+                match &data {
+                    HostData::Real(v) | HostData::Vec(v) => {
+                        let (f, g) = sweep_bounds(v);
+                        out.real_with(label(p.name), v, f, g);
+                    }
+                    other => {
+                        out.host(label(p.name), other, Tolerance::EXACT);
+                    }
+                }
+            }
+            for id in buffers {
+                backend.free(id);
+            }
+            for (_, s) in others {
+                s.free(backend);
+            }
+            set.free(backend);
+            if sph == SphKernelKind::WendlandC4 {
+                swept.push(k.name);
+            }
+        }
+    }
+    eprintln!(
+        "every_kernel_on_random_inputs {sel} {dim}-D: {} kernels: {swept:?}",
+        swept.len()
+    );
     out
 });

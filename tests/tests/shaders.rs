@@ -29,13 +29,45 @@ fn registry_lists_every_kernel_declared_in_solvers() {
     registered.sort();
     let mut unique = registered.clone();
     unique.dedup();
-    assert_eq!(unique, registered, "a kernel is listed twice in adasph_tests::all_kernels");
+    assert_eq!(
+        unique, registered,
+        "a kernel is listed twice in adasph_tests::all_kernels"
+    );
     let missing: Vec<&String> = declared.iter().filter(|d| !registered.contains(d)).collect();
     let stale: Vec<&String> = registered.iter().filter(|r| !declared.contains(r)).collect();
     assert!(
         missing.is_empty() && stale.is_empty(),
         "adasph_tests::all_kernels (tests/src/lib.rs) is out of date:\n  declared in solvers/src but not registered: \
          {missing:?}\n  registered but not declared in solvers/src: {stale:?}"
+    );
+}
+
+#[test]
+fn kernel_scan_reads_attributes_not_comments() {
+    // The scanner behind the registry check, on a crate made up here.
+    let dir = std::env::temp_dir().join(format!("adasph_kernel_scan_{}", std::process::id()));
+    let src = dir.join("src");
+    std::fs::create_dir_all(src.join("inner")).unwrap();
+    std::fs::write(
+        src.join("lib.rs"),
+        "//! Mentions `#[kernel]` in a doc comment.\npub mod inner;\n/// A kernel.\n#[kernel]\npub fn top(x: Field<Real>) {}\n",
+    )
+    .unwrap();
+    std::fs::write(
+        src.join("inner").join("mod.rs"),
+        "pub mod leaf;\n#[kernel(reduce = max)]\n/// doc after the attribute\n#[allow(unused)]\npub fn biggest(\n    h: Field<Real>,\n) -> Real { h[i] }\n",
+    )
+    .unwrap();
+    std::fs::write(
+        src.join("inner").join("leaf.rs"),
+        "// #[kernel] in a comment\n#[adasph_runtime::kernel]\nfn private_one(a: Out<u32>) {}\n#[func]\npub fn helper(v: u32) -> u32 { v }\n",
+    )
+    .unwrap();
+    let found = kernels_declared_in(&dir, "fake");
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(
+        found,
+        vec!["fake::inner::biggest", "fake::inner::leaf::private_one", "fake::top"]
     );
 }
 
@@ -61,7 +93,11 @@ fn every_snapshot_belongs_to_a_kernel() {
     for entry in std::fs::read_dir(&dir).unwrap() {
         let name = entry.unwrap().file_name().to_string_lossy().into_owned();
         if name.starts_with("shaders__") && name.ends_with(".snap") {
-            assert!(expected.contains(&name), "{}/{name} belongs to no kernel of the registry", dir.display());
+            assert!(
+                expected.contains(&name),
+                "{}/{name} belongs to no kernel of the registry",
+                dir.display()
+            );
         }
     }
 }
@@ -73,7 +109,12 @@ fn wgsl_is_deterministic() {
             for sph in SPH_KINDS {
                 let a = assemble(k, dim, sph);
                 let b = assemble(k, dim, sph);
-                assert_eq!(a.as_bytes(), b.as_bytes(), "{} {dim}-D {sph:?}: two assemblies differ", k.name);
+                assert_eq!(
+                    a.as_bytes(),
+                    b.as_bytes(),
+                    "{} {dim}-D {sph:?}: two assemblies differ",
+                    k.name
+                );
             }
         }
     }
@@ -111,7 +152,10 @@ fn wgsl_validates_and_translates_to_every_target() {
 fn expect_elem(ty: ElemType, dim: u32) -> (Option<VectorSize>, ScalarKind) {
     match ty {
         ElemType::Real => (None, ScalarKind::Float),
-        ElemType::Vec => (Some(if dim == 2 { VectorSize::Bi } else { VectorSize::Tri }), ScalarKind::Float),
+        ElemType::Vec => (
+            Some(if dim == 2 { VectorSize::Bi } else { VectorSize::Tri }),
+            ScalarKind::Float,
+        ),
         ElemType::U32 => (None, ScalarKind::Uint),
         ElemType::I32 => (None, ScalarKind::Sint),
     }
@@ -167,7 +211,11 @@ fn check_reflection(k: &KernelMeta, dim: u32) {
             m.name
         );
     }
-    assert_eq!(layout.size, span.div_ceil(16) * 16, "{what}: uniform block size (naga span {span})");
+    assert_eq!(
+        layout.size,
+        span.div_ceil(16) * 16,
+        "{what}: uniform block size (naga span {span})"
+    );
 
     // The bindings: number, address space, access and element type, in the runtime's order.
     let mut globals: Vec<(u32, &naga::GlobalVariable)> = module
@@ -187,7 +235,10 @@ fn check_reflection(k: &KernelMeta, dim: u32) {
         assert_eq!(*binding, slot.binding, "{what}: binding of {name}");
         let (want_name, want_elem) = match slot.role {
             BindingRole::Params => ("params".to_string(), None),
-            BindingRole::Arg(p) => (format!("f_{}", k.params[p].name), Some(expect_elem(k.params[p].ty, dim))),
+            BindingRole::Arg(p) => (
+                format!("f_{}", k.params[p].name),
+                Some(expect_elem(k.params[p].ty, dim)),
+            ),
             BindingRole::NeighborOffsets(s) => (format!("nb_off_{s}"), Some((None, ScalarKind::Uint))),
             BindingRole::NeighborList(s) => (format!("nb_list_{s}"), Some((None, ScalarKind::Uint))),
             BindingRole::Sdf => ("sdf_prims".to_string(), None),
@@ -200,7 +251,10 @@ fn check_reflection(k: &KernelMeta, dim: u32) {
         match g.space {
             AddressSpace::Uniform => assert!(slot.uniform, "{what}: {name} is uniform in WGSL only"),
             AddressSpace::Storage { access } => {
-                assert!(!slot.uniform, "{what}: {name} is storage in WGSL, uniform in the runtime");
+                assert!(
+                    !slot.uniform,
+                    "{what}: {name} is storage in WGSL, uniform in the runtime"
+                );
                 assert_eq!(
                     !access.contains(StorageAccess::STORE),
                     slot.read_only,
@@ -212,7 +266,13 @@ fn check_reflection(k: &KernelMeta, dim: u32) {
         if let Some(elem) = want_elem {
             let inner = &module.types[g.ty].inner;
             assert!(
-                matches!(inner, TypeInner::Array { size: ArraySize::Dynamic, .. }),
+                matches!(
+                    inner,
+                    TypeInner::Array {
+                        size: ArraySize::Dynamic,
+                        ..
+                    }
+                ),
                 "{what}: {name} is not a runtime-sized array"
             );
             assert_eq!(elem_of(&module, inner), elem, "{what}: element type of {name}");
@@ -254,7 +314,11 @@ fn uniform_layout_of_vec_and_real_params_in_3d() {
     // cell_keys: n, origin: Vec, cell_size: Real, grid_max: Vec.
     let k = kernel_named("cell_keys");
     assert_eq!(
-        uniform_layout(k, 3).members.iter().map(|m| m.offset).collect::<Vec<_>>(),
+        uniform_layout(k, 3)
+            .members
+            .iter()
+            .map(|m| m.offset)
+            .collect::<Vec<_>>(),
         vec![0, 16, 28, 32]
     );
     assert_eq!(uniform_layout(k, 3).size, 48);

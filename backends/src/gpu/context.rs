@@ -100,7 +100,10 @@ impl Gpu {
 
     /// Returns (and clears) the device errors reported since the last check.
     pub fn check_errors(&self) -> Result<(), BackendError> {
-        let mut errs = self.errors.lock().map_err(|_| BackendError::Device("error log poisoned".into()))?;
+        let mut errs = self
+            .errors
+            .lock()
+            .map_err(|_| BackendError::Device("error log poisoned".into()))?;
         if errs.is_empty() {
             return Ok(());
         }
@@ -112,7 +115,10 @@ impl Gpu {
     /// A storage buffer of at least `bytes` bytes (16 at least: empty bindings are invalid).
     pub fn storage_buffer(&self, label: &str, bytes: u64) -> Result<wgpu::Buffer, BackendError> {
         let size = bytes.max(16).next_multiple_of(4);
-        let max = self.limits.max_buffer_size.min(self.limits.max_storage_buffer_binding_size);
+        let max = self
+            .limits
+            .max_buffer_size
+            .min(self.limits.max_storage_buffer_binding_size);
         if size > max {
             return Err(BackendError::Device(format!(
                 "buffer `{label}` of {size} bytes exceeds the device limit of {max} bytes"
@@ -195,7 +201,8 @@ impl Gpu {
     /// The pending command encoder.
     pub fn encoder(&mut self) -> &mut wgpu::CommandEncoder {
         self.encoder.get_or_insert_with(|| {
-            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("adasph") })
+            self.device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("adasph") })
         })
     }
 

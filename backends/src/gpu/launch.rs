@@ -73,10 +73,16 @@ impl GpuBackend {
         let read_only: Vec<bool> = slots[1..].iter().map(|s| s.read_only).collect();
         let src = wgsl_module::assemble(meta, self.dim, self.sph);
         let label = format!("adasph kernel {}", meta.name);
-        let pipe = self.gpu.build_pipe(&label, &src, &read_only, true).map_err(|e| BackendError::BadLaunch {
-            kernel: meta.name,
-            message: format!("the device rejected the kernel's WGSL ({}-D, {:?}): {e}", self.dim, self.sph),
-        })?;
+        let pipe = self
+            .gpu
+            .build_pipe(&label, &src, &read_only, true)
+            .map_err(|e| BackendError::BadLaunch {
+                kernel: meta.name,
+                message: format!(
+                    "the device rejected the kernel's WGSL ({}-D, {:?}): {e}",
+                    self.dim, self.sph
+                ),
+            })?;
         let k = KernelPipe {
             pipe,
             slots,
@@ -109,11 +115,16 @@ impl GpuBackend {
             match (p.kind, a) {
                 (ParamKind::Param, LaunchArg::Value(v)) => {
                     if v.elem_type() != p.ty {
-                        return Err(bad(format!("parameter {decl} was given a {} value", v.elem_type().dsl_name())));
+                        return Err(bad(format!(
+                            "parameter {decl} was given a {} value",
+                            v.elem_type().dsl_name()
+                        )));
                     }
                 }
                 (ParamKind::Param, LaunchArg::Buffer(id)) => {
-                    return Err(bad(format!("parameter {decl} is a uniform value, buffer {id:?} was given")));
+                    return Err(bad(format!(
+                        "parameter {decl} is a uniform value, buffer {id:?} was given"
+                    )));
                 }
                 (_, LaunchArg::Value(v)) => {
                     return Err(bad(format!(
@@ -195,12 +206,17 @@ impl GpuBackend {
             && r.ty == ElemType::Vec
             && r.op != ReduceOp::Sum
         {
-            return Err(bad(format!("a {:?} reduction of Vec values (only sum is defined)", r.op)));
+            return Err(bad(format!(
+                "a {:?} reduction of Vec values (only sum is defined)",
+                r.op
+            )));
         }
 
         let kp = self.kernel_pipe(meta)?;
         if n == 0 {
-            return Ok(meta.reduce.map_or(ReduceValue::None, |r| identity(r.op, r.ty, self.dim)));
+            return Ok(meta
+                .reduce
+                .map_or(ReduceValue::None, |r| identity(r.op, r.ty, self.dim)));
         }
 
         // The uniform parameter block.
@@ -234,11 +250,12 @@ impl GpuBackend {
         for s in &kp.slots[1..] {
             let b = match s.role {
                 BindingRole::Params => return Err(bad("a second parameter block slot".into())),
-                BindingRole::Arg(k) => arg_bufs
-                    .get(k)
-                    .cloned()
-                    .flatten()
-                    .ok_or_else(|| bad(format!("binding {} names parameter {k}, which is not a buffer", s.binding)))?,
+                BindingRole::Arg(k) => arg_bufs.get(k).cloned().flatten().ok_or_else(|| {
+                    bad(format!(
+                        "binding {} names parameter {k}, which is not a buffer",
+                        s.binding
+                    ))
+                })?,
                 BindingRole::NeighborOffsets(k) => nb_bufs
                     .get(k)
                     .map(|b| b.0.clone())

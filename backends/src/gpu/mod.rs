@@ -16,13 +16,12 @@
 mod context;
 mod launch;
 mod primitives;
-mod probe_tmp;
 mod shaders;
 
 use adasph_runtime::wgsl_module::{BindingSlot, UniformLayout};
 use adasph_runtime::{
-    Backend, BackendError, BackendSelector, BufferId, ElemType, HostData, Launch, ParamValue, ReduceOp,
-    ReduceValue, SdfScene, SphKernelKind,
+    Backend, BackendError, BackendSelector, BufferId, ElemType, HostData, Launch, ParamValue, ReduceOp, ReduceValue,
+    SdfScene, SphKernelKind,
 };
 use context::{Gpu, Pipe};
 use std::collections::HashMap;
@@ -120,7 +119,8 @@ fn elem_words(ty: ElemType, dim: u32) -> usize {
 }
 
 fn to_u32(n: usize, what: &str) -> Result<u32, BackendError> {
-    u32::try_from(n).map_err(|_| BackendError::Unsupported(format!("{what} of {n} elements (the GPU indexes with u32)")))
+    u32::try_from(n)
+        .map_err(|_| BackendError::Unsupported(format!("{what} of {n} elements (the GPU indexes with u32)")))
 }
 
 /// A uniform block of 32-bit words.
@@ -134,7 +134,10 @@ fn sdf_bytes(scene: &SdfScene) -> Vec<u8> {
     if records.is_empty() {
         records.push([0.0; 16]);
     }
-    records.iter().flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes())).collect()
+    records
+        .iter()
+        .flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes()))
+        .collect()
 }
 
 impl GpuBackend {
@@ -216,7 +219,12 @@ impl GpuBackend {
     }
 
     /// A grow-only scratch buffer of at least `bytes` bytes.
-    fn scratch(gpu: &Gpu, slot: &mut Option<wgpu::Buffer>, bytes: u64, label: &str) -> Result<wgpu::Buffer, BackendError> {
+    fn scratch(
+        gpu: &Gpu,
+        slot: &mut Option<wgpu::Buffer>,
+        bytes: u64,
+        label: &str,
+    ) -> Result<wgpu::Buffer, BackendError> {
         if let Some(b) = slot
             && b.size() >= bytes
         {
@@ -301,15 +309,16 @@ impl Backend for GpuBackend {
                 want: data.elem_type(),
             });
         }
+        // A Vec column must hold `dim` values per element; a partial element counts as one.
         let (len, whole) = match data {
-            HostData::Vec(v) => (v.len() / dim, v.len() % dim == 0),
+            HostData::Vec(v) => (v.len().div_ceil(dim), v.len().is_multiple_of(dim)),
             other => (other.len(self.dim), true),
         };
         if len != b.len || !whole {
             return Err(BackendError::LengthMismatch {
                 buffer: id,
                 have: b.len,
-                want: if whole { len } else { data.as_real().map_or(0, |v| v.len()).div_ceil(dim) },
+                want: len,
             });
         }
         let bytes: Vec<u8> = match data {
@@ -336,7 +345,12 @@ impl Backend for GpuBackend {
         let bytes = self.gpu.read(&b.buf, 0, (b.len * elem_bytes(b.ty, self.dim)) as u64)?;
         let word = |c: &[u8]| [c[0], c[1], c[2], c[3]];
         Ok(match b.ty {
-            ElemType::Real => HostData::Real(bytes.chunks_exact(4).map(|c| f32::from_le_bytes(word(c)) as f64).collect()),
+            ElemType::Real => HostData::Real(
+                bytes
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes(word(c)) as f64)
+                    .collect(),
+            ),
             ElemType::Vec => {
                 let stride = elem_bytes(ElemType::Vec, self.dim);
                 let dim = self.dim as usize;

@@ -1,18 +1,27 @@
 //! Fill, gather, exclusive scan, radix sort and reductions on the GPU.
 //!
-//! - Exclusive scan (u32, wrapping): a workgroup scans a block of `SCAN_BLOCK` values
-//!   (each thread sums its consecutive values, a Hillis-Steele scan over the thread sums in
-//!   workgroup memory, then each thread writes its exclusive prefixes) and writes the block
-//!   total; the block totals are scanned recursively the same way (as many levels as needed)
-//!   and added back. The top level has one block, whose total is the scan's total.
-//! - Radix sort: LSD, `SORT_DIGIT_BITS` bits per pass, `ceil(key_bits / 4)` passes,
-//!   ping-ponging keys and permutation between the caller's buffers and scratch. Each pass:
-//!   a block histogram of the digit (counts stored digit-major), the exclusive scan above over
-//!   the histogram (giving each digit of each block its first output position), and a stable
-//!   scatter that ranks every key within its block by a workgroup scan of per-thread digit
-//!   counts. The first pass reads the identity permutation instead of a buffer.
-//! - Reductions: workgroup shared-memory trees, `REDUCE_BLOCK` values per workgroup and pass,
-//!   passes repeated until one value is left, which is read back.
+//! - Exclusive scan (u32, wrapping), reduce-then-scan: `scan_reduce` writes the total of
+//!   every block of `SCAN_BLOCK` values; the block totals are scanned recursively the same
+//!   way (as many levels as needed; 1,000,000 values need two); `scan_down` then scans each
+//!   block from its scanned offset (each thread sums its consecutive values, the thread sums
+//!   are scanned by raking in workgroup memory, each thread writes its prefixes). The top
+//!   level is a single block, whose total is the scan's total: one readback.
+//! - Radix sort: LSD, `SORT_DIGIT_BITS` (8) bits per pass, `ceil(key_bits / 8)` passes
+//!   (the last digit masked to the remaining bits), ping-ponging keys and permutation between
+//!   the caller's buffers and scratch (copied back after an odd number of passes). Each
+//!   pass: `sort_hist` counts the digits of every block of `SORT_BLOCK` keys, stored
+//!   digit-major; the exclusive scan above turns the counts into the first output position of
+//!   every (digit, block); `sort_scatter` ranks every key within its block stably (each
+//!   thread owns consecutive keys and counts them in its own column of 16-bit counters in
+//!   workgroup memory; a scan of each digit's row over the threads gives each thread its
+//!   positions) and writes key and permutation there. The first pass reads the identity
+//!   permutation instead of a buffer. No atomics.
+//! - Reductions: `REDUCE_BLOCK` values per workgroup and pass (coalesced loads, then a
+//!   raking combination in a fixed order), passes repeated until one value is left, which is
+//!   read back.
+//!
+//! The geometry favours CPU drivers such as lavapipe, which pay per invocation and per
+//! barrier: many values per thread and at most three barriers per kernel.
 
 use super::shaders::{
     ELEMENTWISE_BLOCK, REDUCE_BLOCK, SCAN_BLOCK, SORT_BLOCK, SORT_DIGIT_BITS, SORT_RADIX, identity_bits,
@@ -45,10 +54,17 @@ impl GpuBackend {
         }
         let pipe = self.internal(Internal::Fill)?;
         let u = words(&[n_words, stride, 0, 0, pattern[0], pattern[1], pattern[2], pattern[3]]);
-        self.gpu.dispatch(&pipe, &u, &[&b.buf], n_words.div_ceil(ELEMENTWISE_BLOCK))
+        self.gpu
+            .dispatch(&pipe, &u, &[&b.buf], n_words.div_ceil(ELEMENTWISE_BLOCK))
     }
 
-    pub(super) fn gather_impl(&mut self, src: BufferId, perm: BufferId, dst: BufferId, n: usize) -> Result<(), BackendError> {
+    pub(super) fn gather_impl(
+        &mut self,
+        src: BufferId,
+        perm: BufferId,
+        dst: BufferId,
+        n: usize,
+    ) -> Result<(), BackendError> {
         let s = self.buf(src)?.clone();
         let p = self.typed(perm, ElemType::U32, n)?;
         let d = self.typed(dst, s.ty, n)?;
@@ -92,7 +108,12 @@ impl GpuBackend {
             self.scratch.scan_levels.resize_with(level + 1, Default::default);
         }
         let bytes = u64::from(blocks) * 4;
-        let sums = Self::scratch(&self.gpu, &mut self.scratch.scan_levels[level].0, bytes, "adasph scan sums")?;
+        let sums = Self::scratch(
+            &self.gpu,
+            &mut self.scratch.scan_levels[level].0,
+            bytes,
+            "adasph scan sums",
+        )?;
         let down = self.internal(Internal::ScanDown)?;
         if blocks == 1 {
             self.gpu
@@ -126,7 +147,12 @@ impl GpuBackend {
         }
         let src = if input == output {
             // The block scan reads and writes distinct bindings: scan a copy.
-            let copy = Self::scratch(&self.gpu, &mut self.scratch.scan_input, u64::from(n32) * 4, "adasph scan input")?;
+            let copy = Self::scratch(
+                &self.gpu,
+                &mut self.scratch.scan_input,
+                u64::from(n32) * 4,
+                "adasph scan input",
+            )?;
             self.gpu
                 .encoder()
                 .copy_buffer_to_buffer(&inp.buf, 0, &copy, 0, u64::from(n32) * 4);
@@ -144,7 +170,13 @@ impl GpuBackend {
         Ok(u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]))
     }
 
-    pub(super) fn sort_impl(&mut self, keys: BufferId, perm: BufferId, n: usize, key_bits: u32) -> Result<(), BackendError> {
+    pub(super) fn sort_impl(
+        &mut self,
+        keys: BufferId,
+        perm: BufferId,
+        n: usize,
+        key_bits: u32,
+    ) -> Result<(), BackendError> {
         let k = self.typed(keys, ElemType::U32, n)?;
         let p = self.typed(perm, ElemType::U32, n)?;
         if keys == perm {
@@ -166,7 +198,12 @@ impl GpuBackend {
         let hist_bytes = u64::from(blocks) * u64::from(SORT_RADIX) * 4;
         let kt = Self::scratch(&self.gpu, &mut self.scratch.sort_keys, bytes, "adasph sort keys")?;
         let pt = Self::scratch(&self.gpu, &mut self.scratch.sort_perm, bytes, "adasph sort perm")?;
-        let hist = Self::scratch(&self.gpu, &mut self.scratch.sort_hist, hist_bytes, "adasph sort histogram")?;
+        let hist = Self::scratch(
+            &self.gpu,
+            &mut self.scratch.sort_hist,
+            hist_bytes,
+            "adasph sort histogram",
+        )?;
         let offsets = Self::scratch(
             &self.gpu,
             &mut self.scratch.sort_hist_scanned,
@@ -206,7 +243,13 @@ impl GpuBackend {
     }
 
     /// Reduce `src[0..n]` (`n > 0`) on the device and read back the bytes of the result.
-    pub(super) fn reduce_device(&mut self, src: wgpu::Buffer, n: u32, op: ReduceOp, ty: ElemType) -> Result<Vec<u8>, BackendError> {
+    pub(super) fn reduce_device(
+        &mut self,
+        src: wgpu::Buffer,
+        n: u32,
+        op: ReduceOp,
+        ty: ElemType,
+    ) -> Result<Vec<u8>, BackendError> {
         let elem = elem_bytes(ty, self.dim) as u64;
         let pipe = self.internal(Internal::Reduce(op, ty))?;
         let ident = identity_bits(op, ty);

@@ -5,10 +5,10 @@
 use adasph_runtime::{ElemType, ReduceOp};
 
 // lavapipe (and CPU drivers generally) pay per invocation and per barrier, GPUs per memory
-// transaction: every kernel runs 64-thread workgroups that handle several elements per
-// thread, with at most three barriers (raking instead of Hillis-Steele scans).
+// transaction: the kernels run small workgroups that handle several elements per thread,
+// with at most three barriers (raking instead of Hillis-Steele scans).
 
-/// Threads per workgroup of every internal kernel.
+/// Threads per workgroup of the internal kernels other than the sort's.
 pub const THREADS: u32 = 64;
 /// Raking width of the workgroup scans and reductions (`THREADS / RAKE` values per raking thread).
 pub const RAKE: u32 = 8;
@@ -18,12 +18,15 @@ pub const SCAN_ITEMS: u32 = 16;
 /// Values per workgroup (block) of the scan.
 pub const SCAN_BLOCK: u32 = THREADS * SCAN_ITEMS;
 
+/// Threads per workgroup of the radix sort passes: few, so that every thread's column of
+/// digit counters fits in 16 KiB of workgroup memory (the portable WebGPU limit).
+pub const SORT_THREADS: u32 = 16;
 /// Keys per thread of the radix sort passes.
-pub const SORT_ITEMS: u32 = 16;
+pub const SORT_ITEMS: u32 = 64;
 /// Keys per workgroup (block) of the radix sort.
-pub const SORT_BLOCK: u32 = THREADS * SORT_ITEMS;
+pub const SORT_BLOCK: u32 = SORT_THREADS * SORT_ITEMS;
 /// Bits of the key sorted per pass.
-pub const SORT_DIGIT_BITS: u32 = 4;
+pub const SORT_DIGIT_BITS: u32 = 8;
 /// Digit values per pass.
 pub const SORT_RADIX: u32 = 1 << SORT_DIGIT_BITS;
 
@@ -37,8 +40,19 @@ pub const ELEMENTWISE_ITEMS: u32 = 8;
 /// Elements per workgroup of the element-wise kernels.
 pub const ELEMENTWISE_BLOCK: u32 = THREADS * ELEMENTWISE_ITEMS;
 
-const _: () = assert!(THREADS % RAKE == 0, "raking needs THREADS = RAKE * (THREADS / RAKE)");
-const _: () = assert!(THREADS >= SORT_RADIX, "one thread per digit scans the counters");
+const _: () = assert!(
+    THREADS.is_multiple_of(RAKE),
+    "raking needs THREADS = RAKE * (THREADS / RAKE)"
+);
+const _: () = assert!(SORT_BLOCK < 65536, "two 16-bit digit counters share a word");
+const _: () = assert!(
+    (SORT_RADIX / 2).is_multiple_of(SORT_THREADS),
+    "each thread scans whole rows of counters"
+);
+const _: () = assert!(
+    (SORT_RADIX / 2 * SORT_THREADS + SORT_RADIX) * 4 <= 16384,
+    "the sort's workgroup memory exceeds 16 KiB"
+);
 const _: () = assert!(THREADS >= RAKE);
 
 const FILL_SRC: &str = include_str!("wgsl/fill.wgsl");
@@ -46,22 +60,19 @@ const GATHER_SRC: &str = include_str!("wgsl/gather.wgsl");
 const IOTA_SRC: &str = include_str!("wgsl/iota.wgsl");
 const SCAN_REDUCE_SRC: &str = include_str!("wgsl/scan_reduce.wgsl");
 const SCAN_DOWN_SRC: &str = include_str!("wgsl/scan_down.wgsl");
-pub(super) const SORT_HIST_SRC: &str = include_str!("wgsl/sort_hist.wgsl");
-pub(super) const SORT_SCATTER_SRC: &str = include_str!("wgsl/sort_scatter.wgsl");
+const SORT_HIST_SRC: &str = include_str!("wgsl/sort_hist.wgsl");
+const SORT_SCATTER_SRC: &str = include_str!("wgsl/sort_scatter.wgsl");
 const REDUCE_SRC: &str = include_str!("wgsl/reduce.wgsl");
 
-pub(super) fn geometry_with(src: &str, items: u32, radix: u32) -> String {
-    src.replace("{T}", &THREADS.to_string())
-        .replace("{K}", &items.to_string())
-        .replace("{G}", &RAKE.to_string())
-        .replace("{R}", &radix.to_string())
-}
-
-fn geometry(src: &str, items: u32) -> String {
-    src.replace("{T}", &THREADS.to_string())
+fn geometry_with(src: &str, threads: u32, items: u32) -> String {
+    src.replace("{T}", &threads.to_string())
         .replace("{K}", &items.to_string())
         .replace("{G}", &RAKE.to_string())
         .replace("{R}", &SORT_RADIX.to_string())
+}
+
+fn geometry(src: &str, items: u32) -> String {
+    geometry_with(src, THREADS, items)
 }
 
 pub fn fill() -> String {
@@ -85,11 +96,11 @@ pub fn scan_down() -> String {
 }
 
 pub fn sort_hist() -> String {
-    geometry(SORT_HIST_SRC, SORT_ITEMS)
+    geometry_with(SORT_HIST_SRC, SORT_THREADS, SORT_ITEMS)
 }
 
 pub fn sort_scatter() -> String {
-    geometry(SORT_SCATTER_SRC, SORT_ITEMS)
+    geometry_with(SORT_SCATTER_SRC, SORT_THREADS, SORT_ITEMS)
 }
 
 /// The reduction pass for `op` over elements of `ty` (a `Vec` is `vec{dim}<f32>`).
@@ -169,7 +180,15 @@ mod tests {
 
     #[test]
     fn placeholders_are_replaced() {
-        for src in [fill(), gather(), iota(), scan_reduce(), scan_down(), sort_hist(), sort_scatter()] {
+        for src in [
+            fill(),
+            gather(),
+            iota(),
+            scan_reduce(),
+            scan_down(),
+            sort_hist(),
+            sort_scatter(),
+        ] {
             for p in ["{T}", "{K}", "{G}", "{R}"] {
                 assert!(!src.contains(p), "placeholder {p} left in\n{src}");
             }
@@ -182,8 +201,14 @@ mod tests {
 
     #[test]
     fn identities() {
-        assert_eq!(f32::from_bits(identity_bits(ReduceOp::Max, ElemType::Real)), f32::NEG_INFINITY);
-        assert_eq!(f32::from_bits(identity_bits(ReduceOp::Min, ElemType::Real)), f32::INFINITY);
+        assert_eq!(
+            f32::from_bits(identity_bits(ReduceOp::Max, ElemType::Real)),
+            f32::NEG_INFINITY
+        );
+        assert_eq!(
+            f32::from_bits(identity_bits(ReduceOp::Min, ElemType::Real)),
+            f32::INFINITY
+        );
         assert_eq!(identity_bits(ReduceOp::Max, ElemType::I32) as i32, i32::MIN);
         assert_eq!(identity_bits(ReduceOp::Min, ElemType::I32) as i32, i32::MAX);
         assert_eq!(identity_bits(ReduceOp::Min, ElemType::U32), u32::MAX);

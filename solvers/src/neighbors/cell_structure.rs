@@ -129,7 +129,12 @@ impl CellStructure {
 
     /// Sort `set` by cell (every field is reordered) and build its cells and hash table.
     /// The set must have the Vec field `x`.
-    pub fn build(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet, grid: CellGrid) -> Result<(), RuntimeError> {
+    pub fn build(
+        &mut self,
+        backend: &mut dyn Backend,
+        set: &mut ParticleSet,
+        grid: CellGrid,
+    ) -> Result<(), RuntimeError> {
         let n = set.len();
         self.grid = Some(grid);
         self.particles = n;

@@ -87,7 +87,11 @@ impl CellGrid {
         for k in 0..axes {
             let e = hi[k] - lo[k];
             if !(e.is_finite() && e > 0.0) {
-                return Err(GridError::BadDomain { axis: k, lo: lo[k], hi: hi[k] });
+                return Err(GridError::BadDomain {
+                    axis: k,
+                    lo: lo[k],
+                    hi: hi[k],
+                });
             }
             extent = extent.max(e);
         }

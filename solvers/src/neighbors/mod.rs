@@ -66,7 +66,11 @@ impl NeighborSearch {
 
     /// Sort `set` by cell (all its fields are reordered) and build its neighbour list.
     /// The set has the fields `x` (Vec) and `h` (Real).
-    pub fn update(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet) -> Result<NeighborBuffers, NeighborError> {
+    pub fn update(
+        &mut self,
+        backend: &mut dyn Backend,
+        set: &mut ParticleSet,
+    ) -> Result<NeighborBuffers, NeighborError> {
         if set.is_empty() {
             return Ok(self.list.build(backend, set, set, &CellStructure::new())?);
         }

@@ -84,7 +84,10 @@ pub fn neighbor_pass(
     count[i] = found;
 }
 
-const _: () = assert!(EMPTY_BUCKET == 4294967295u32, "neighbor_pass spells EMPTY_BUCKET as a literal");
+const _: () = assert!(
+    EMPTY_BUCKET == 4294967295u32,
+    "neighbor_pass spells EMPTY_BUCKET as a literal"
+);
 
 /// The neighbour list of a query set in a target set's cell structure.
 #[derive(Debug, Default)]

@@ -1,11 +1,13 @@
 // adasph GPU backend, radix sort pass 1: per block of T * K keys, the count of each of the
 // R digit values, stored digit-major (counts[digit * num_blocks + block]) so that an
 // exclusive scan of `counts` gives every (digit, block) its first output position.
-// Each thread counts its keys (coalesced loads) in its own column of cnt[digit * T + thread];
-// then R threads add up one row each. No atomics.
+// Each thread counts its keys (coalesced loads) in its own column of the counters, two
+// 16-bit counters per word (digit d in word (d % H) * T + thread, half d / H; a block has
+// fewer than 65536 keys); then each thread adds up H / T rows. No atomics.
 const T: u32 = {T}u;
 const K: u32 = {K}u;
 const R: u32 = {R}u;
+const H: u32 = R / 2u;
 struct Params {
     n: u32,
     shift: u32,
@@ -20,7 +22,7 @@ struct Params {
 @group(0) @binding(1) var<storage, read> keys: array<u32>;
 @group(0) @binding(2) var<storage, read_write> counts: array<u32>;
 
-var<workgroup> cnt: array<u32, R * T>;
+var<workgroup> cnt: array<u32, H * T>;
 
 @compute @workgroup_size(T)
 fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -28,23 +30,26 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
     if (blk >= params.num_blocks) {
         return;
     }
-    for (var d = 0u; d < R; d = d + 1u) {
-        cnt[d * T + lid] = 0u;
+    for (var w = 0u; w < H; w = w + 1u) {
+        cnt[w * T + lid] = 0u;
     }
     let start = blk * (T * K);
     for (var q = 0u; q < K; q = q + 1u) {
         let idx = start + q * T + lid;
         if (idx < params.n) {
-            let slot = ((keys[idx] >> params.shift) & params.mask) * T + lid;
-            cnt[slot] = cnt[slot] + 1u;
+            let d = (keys[idx] >> params.shift) & params.mask;
+            let slot = (d % H) * T + lid;
+            cnt[slot] = cnt[slot] + (1u << ((d / H) * 16u));
         }
     }
     workgroupBarrier();
-    if (lid < R) {
+    for (var r = 0u; r < H / T; r = r + 1u) {
+        let row = r * T + lid;
         var acc = 0u;
         for (var t = 0u; t < T; t = t + 1u) {
-            acc = acc + cnt[lid * T + t];
+            acc = acc + cnt[row * T + t];
         }
-        counts[lid * params.num_blocks + blk] = acc;
+        counts[row * params.num_blocks + blk] = acc & 0xffffu;
+        counts[(row + H) * params.num_blocks + blk] = acc >> 16u;
     }
 }

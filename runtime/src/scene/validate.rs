@@ -1,0 +1,322 @@
+//! Semantic checks of a [`Scene`]: every impossible value is a [`SceneError`] at its key.
+
+use super::error::{SceneError, num, vec_text};
+use super::{FluidBlock, Scene, Shape};
+use crate::sdf::SdfPrimitive;
+use crate::svec::SVec;
+
+/// The most fluid particles a scene may ask for (particle indices are `u32`).
+pub const MAX_PARTICLES: u64 = u32::MAX as u64;
+
+/// A fluid position closer to a solid than this fraction of the spacing overlaps it: half the
+/// spacing, less a relative 1e-6 so that a particle placed exactly half a spacing from a wall
+/// (the centred lattice in a tank) is not an overlap by rounding.
+const OVERLAP_FRACTION: f64 = 0.5 * (1.0 - 1e-6);
+
+struct Checker<'a> {
+    file: &'a str,
+    dim: u32,
+}
+
+impl Checker<'_> {
+    fn err(&self, key: impl Into<String>, value: impl Into<String>, message: impl Into<String>) -> SceneError {
+        SceneError::new(self.file, key, value, message)
+    }
+
+    fn dims(&self) -> usize {
+        if self.dim == 2 { 2 } else { 3 }
+    }
+
+    fn finite(&self, key: &str, x: f64) -> Result<(), SceneError> {
+        if x.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(key, num(x), "not a finite number"))
+        }
+    }
+
+    fn positive(&self, key: &str, x: f64) -> Result<(), SceneError> {
+        self.finite(key, x)?;
+        if x > 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(key, num(x), "must be positive"))
+        }
+    }
+
+    fn non_negative(&self, key: &str, x: f64) -> Result<(), SceneError> {
+        self.finite(key, x)?;
+        if x >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(key, num(x), "must not be negative"))
+        }
+    }
+
+    fn finite_vec(&self, key: &str, v: &[f64; 3]) -> Result<(), SceneError> {
+        if v[..self.dims()].iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.err(key, vec_text(v, self.dim), "every component must be a finite number"))
+        }
+    }
+
+    fn nonzero_vec(&self, key: &str, v: &[f64; 3]) -> Result<(), SceneError> {
+        self.finite_vec(key, v)?;
+        if v[..self.dims()].iter().any(|x| *x != 0.0) {
+            Ok(())
+        } else {
+            Err(self.err(key, vec_text(v, self.dim), "must not be the zero vector"))
+        }
+    }
+
+    /// `min < max` on every axis; the error is at `max_key`.
+    fn ordered(&self, min_key: &str, max_key: &str, min: &[f64; 3], max: &[f64; 3]) -> Result<(), SceneError> {
+        self.finite_vec(min_key, min)?;
+        self.finite_vec(max_key, max)?;
+        for k in 0..self.dims() {
+            if max[k] <= min[k] {
+                return Err(self.err(
+                    max_key,
+                    vec_text(max, self.dim),
+                    format!(
+                        "must exceed `{min_key}` = {} on every axis; on axis {} ({}) it is {} <= {}",
+                        vec_text(min, self.dim),
+                        k,
+                        ["x", "y", "z"][k],
+                        num(max[k]),
+                        num(min[k])
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn block_text(b: &FluidBlock, dim: u32) -> String {
+    format!(
+        "{{\"min\": {}, \"max\": {}}}",
+        vec_text(&b.min, dim),
+        vec_text(&b.max, dim)
+    )
+}
+
+fn signed_distance(prim: &SdfPrimitive, p: &[f64; 3], dim: u32) -> f64 {
+    if dim == 2 {
+        prim.distance::<f64, 2>(SVec([p[0], p[1]]))
+    } else {
+        prim.distance::<f64, 3>(SVec(*p))
+    }
+}
+
+pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
+    let dim = scene.dimension;
+    let c = Checker { file, dim };
+    if dim != 2 && dim != 3 {
+        return Err(c.err("dimension", dim.to_string(), "the dimension must be 2 or 3"));
+    }
+    let d = c.dims();
+
+    c.ordered("domain.min", "domain.max", &scene.domain.min, &scene.domain.max)?;
+    c.positive("particle_spacing", scene.particle_spacing)?;
+    c.positive("rest_density", scene.rest_density)?;
+    c.positive("support_factor", scene.support_factor)?;
+    c.finite_vec("gravity", &scene.gravity)?;
+
+    // Solver.
+    let s = &scene.solver;
+    c.positive("solver.density_tolerance_percent", s.density_tolerance_percent)?;
+    c.positive("solver.divergence_tolerance_percent", s.divergence_tolerance_percent)?;
+    if s.max_iterations == 0 {
+        return Err(c.err("solver.max_iterations", "0", "must be at least 1"));
+    }
+    if s.min_iterations > s.max_iterations {
+        return Err(c.err(
+            "solver.min_iterations",
+            s.min_iterations.to_string(),
+            format!("exceeds `solver.max_iterations` = {}", s.max_iterations),
+        ));
+    }
+    c.non_negative("solver.stiffness", s.stiffness)?;
+    c.positive("solver.gamma", s.gamma)?;
+    c.non_negative("solver.speed_of_sound", s.speed_of_sound)?;
+
+    c.non_negative("viscosity.coefficient", scene.viscosity.coefficient)?;
+
+    // Time.
+    let t = &scene.time;
+    c.positive("time.end", t.end)?;
+    c.finite("time.cfl", t.cfl)?;
+    if !(t.cfl > 0.0 && t.cfl <= 10.0) {
+        return Err(c.err("time.cfl", num(t.cfl), "the CFL factor must be in (0, 10]"));
+    }
+    c.positive("time.dt_min", t.dt_min)?;
+    c.positive("time.dt_max", t.dt_max)?;
+    if t.dt_min > t.dt_max {
+        return Err(c.err(
+            "time.dt_min",
+            num(t.dt_min),
+            format!("exceeds `time.dt_max` = {}", num(t.dt_max)),
+        ));
+    }
+    c.non_negative("time.dt_initial", t.dt_initial)?;
+    if t.dt_initial > t.dt_max {
+        return Err(c.err(
+            "time.dt_initial",
+            num(t.dt_initial),
+            format!("exceeds `time.dt_max` = {} (0 chooses dt_max / 10)", num(t.dt_max)),
+        ));
+    }
+
+    c.positive("output.frame_rate", scene.output.frame_rate)?;
+
+    // Boundary shapes.
+    for (i, shape) in scene.boundary.shapes.iter().enumerate() {
+        let key = |field: &str| format!("boundary.shapes[{i}].{}.{field}", shape.kind_name());
+        match shape {
+            Shape::Box { min, max, .. } => c.ordered(&key("min"), &key("max"), min, max)?,
+            Shape::Sphere { center, radius, .. } => {
+                c.finite_vec(&key("center"), center)?;
+                c.positive(&key("radius"), *radius)?;
+            }
+            Shape::Plane { point, normal } => {
+                c.finite_vec(&key("point"), point)?;
+                c.nonzero_vec(&key("normal"), normal)?;
+            }
+            Shape::Cylinder {
+                center,
+                axis,
+                radius,
+                half_length,
+                ..
+            } => {
+                c.finite_vec(&key("center"), center)?;
+                c.nonzero_vec(&key("axis"), axis)?;
+                c.positive(&key("radius"), *radius)?;
+                c.positive(&key("half_length"), *half_length)?;
+            }
+            Shape::Mesh { obj, .. } => {
+                if !obj.is_file() {
+                    let why = if obj.exists() {
+                        "is not a file"
+                    } else {
+                        "does not exist"
+                    };
+                    return Err(c.err(
+                        key("obj"),
+                        serde_json::Value::String(obj.display().to_string()).to_string(),
+                        format!("the OBJ file {} {why}", obj.display()),
+                    ));
+                }
+            }
+        }
+    }
+
+    // Fluid blocks: well-formed, inside the domain.
+    for (i, b) in scene.fluid.iter().enumerate() {
+        let (kmin, kmax) = (format!("fluid[{i}].min"), format!("fluid[{i}].max"));
+        c.ordered(&kmin, &kmax, &b.min, &b.max)?;
+        c.finite_vec(&format!("fluid[{i}].velocity"), &b.velocity)?;
+        let dom = &scene.domain;
+        for k in 0..d {
+            let axis = ["x", "y", "z"][k];
+            if b.min[k] < dom.min[k] {
+                return Err(c.err(
+                    kmin,
+                    vec_text(&b.min, dim),
+                    format!(
+                        "fluid block {i} reaches outside the domain: {axis} = {} is below `domain.min` = {}",
+                        num(b.min[k]),
+                        vec_text(&dom.min, dim)
+                    ),
+                ));
+            }
+            if b.max[k] > dom.max[k] {
+                return Err(c.err(
+                    kmax,
+                    vec_text(&b.max, dim),
+                    format!(
+                        "fluid block {i} reaches outside the domain: {axis} = {} is above `domain.max` = {}",
+                        num(b.max[k]),
+                        vec_text(&dom.max, dim)
+                    ),
+                ));
+            }
+        }
+    }
+
+    // Particle count: at least one, not absurdly many (checked before sampling anything).
+    let total: f64 = scene
+        .fluid
+        .iter()
+        .map(|b| {
+            let lat = scene.block_lattice(b);
+            lat[..d].iter().map(|(n, _)| *n as f64).product::<f64>()
+        })
+        .sum();
+    if total == 0.0 {
+        let value = if scene.fluid.is_empty() {
+            "[]".to_string()
+        } else {
+            let blocks: Vec<String> = scene.fluid.iter().map(|b| block_text(b, dim)).collect();
+            format!("[{}]", blocks.join(", "))
+        };
+        return Err(c.err(
+            "fluid",
+            value,
+            format!(
+                "the fluid blocks hold no particle at spacing {} (each block needs at least one spacing per axis)",
+                num(scene.particle_spacing)
+            ),
+        ));
+    }
+    if total > MAX_PARTICLES as f64 {
+        return Err(c.err(
+            "particle_spacing",
+            num(scene.particle_spacing),
+            format!("the fluid blocks would hold {total:.3e} particles, more than {MAX_PARTICLES}"),
+        ));
+    }
+
+    // Fluid blocks clear of the analytic boundary shapes.
+    let limit = OVERLAP_FRACTION * scene.particle_spacing;
+    for (i, b) in scene.fluid.iter().enumerate() {
+        for (j, shape) in scene.boundary.shapes.iter().enumerate() {
+            let Some(prim) = shape.sdf_primitive() else { continue };
+            let mut hit: Option<([f64; 3], f64)> = None;
+            scene.for_each_block_position(b, |p| {
+                if hit.is_none() {
+                    let dist = signed_distance(&prim, &p, dim);
+                    if dist < limit {
+                        hit = Some((p, dist));
+                    }
+                }
+            });
+            if let Some((p, dist)) = hit {
+                let at = vec_text(&p, dim);
+                let how = if dist <= 0.0 {
+                    format!(
+                        "the particle at {at} lies on or inside its solid (signed distance {})",
+                        num(dist)
+                    )
+                } else {
+                    format!(
+                        "the particle at {at} is only {} from its solid, less than half the spacing ({})",
+                        num(dist),
+                        num(0.5 * scene.particle_spacing)
+                    )
+                };
+                return Err(c.err(
+                    format!("fluid[{i}]"),
+                    block_text(b, dim),
+                    format!(
+                        "fluid block {i} overlaps boundary shape `boundary.shapes[{j}]` ({}): {how}",
+                        shape.kind_name()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}

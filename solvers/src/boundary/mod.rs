@@ -1,0 +1,36 @@
+//! Boundary handling as kernels: every model provides, for each fluid particle, the boundary's
+//! density contribution `boundary_density` (rho_b,i) and gradient sum `boundary_gradient`
+//! (g_b,i, the boundary counterpart of sum_j m_j grad W_ij). The pressure solvers use only
+//! these two fields, so no solver branches on the boundary method.
+
+pub mod particles;
+pub mod sampling;
+pub mod sdf;
+
+pub use particles::ParticleBoundary;
+pub use sdf::SdfBoundary;
+
+use adasph_runtime::{Backend, KernelMeta, ParticleSet, RuntimeError};
+
+/// The pressure term of a wall mirrors the fluid particle's pressure onto it (p_b = p_i,
+/// rho_b = rho_i), so a wall term is beta = 2 times p_i / rho_i^2 g_b (Akinci et al. 2012
+/// use 1; with 2 a uniform pressure exerts no net force on a particle with a complete
+/// neighbourhood, so hydrostatic pressure is right up to the wall).
+pub const PRESSURE_MIRROR: f64 = 2.0;
+
+/// A boundary model.
+pub trait BoundaryModel: Send {
+    fn name(&self) -> &'static str;
+    /// The kernels it launches on the fluid set (for the fluid's field plan).
+    fn fluid_kernels(&self) -> Vec<&'static KernelMeta>;
+    /// Compute `boundary_density` and `boundary_gradient` for the fluid's current positions.
+    fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError>;
+    /// Called after positions advance.
+    fn after_advance(&mut self, _backend: &mut dyn Backend, _fluid: &ParticleSet) -> Result<(), RuntimeError> {
+        Ok(())
+    }
+    /// Boundary particles, if the model has any.
+    fn particles(&self) -> usize {
+        0
+    }
+}

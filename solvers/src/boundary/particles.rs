@@ -1,0 +1,135 @@
+//! Particle boundaries (Akinci et al. 2012): one layer of boundary particles b on the solid
+//! surfaces, each with the volume V_b = 1 / sum_k W_bk over its boundary neighbours (eq. 4)
+//! and the pseudo-mass Psi_b = rho0 V_b, so that sampling density does not matter. A fluid
+//! particle sees rho_b,i = sum_b Psi_b W_ib and g_b,i = sum_b Psi_b grad W_ib.
+
+use super::{BoundaryModel, sampling};
+use crate::neighbors::{CellGrid, CellStructure, NeighborList};
+use adasph_runtime::{
+    Backend, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SdfPrimitive, kernel,
+};
+
+/// Psi_b = rho0 / sum_k W(x_b - x_k, h_bk) over the boundary's own neighbours.
+#[kernel]
+pub fn boundary_volume(x: Field<Vec>, h: Field<Real>, rho0: Param<Real>, psi: Out<Real>) {
+    let mut sum = 0.0;
+    for k in neighbors() {
+        sum += w(x[i] - x[k], 0.5 * (h[i] + h[k]));
+    }
+    psi[i] = rho0 / sum;
+}
+
+/// The boundary's density contribution and gradient sum at every fluid particle.
+#[kernel]
+pub fn particle_boundary_terms(
+    x: Field<Vec>,
+    h: Field<Real>,
+    boundary_x: Field<Vec, Boundary>,
+    boundary_h: Field<Real, Boundary>,
+    boundary_psi: Field<Real, Boundary>,
+    boundary_density: Out<Real>,
+    boundary_gradient: Out<Vec>,
+) {
+    let mut density = 0.0;
+    let mut gradient = vec_zero();
+    for b in neighbors_in(Boundary) {
+        let r = x[i] - boundary_x[b];
+        let hib = 0.5 * (h[i] + boundary_h[b]);
+        density += boundary_psi[b] * w(r, hib);
+        gradient += boundary_psi[b] * grad_w(r, hib);
+    }
+    boundary_density[i] = density;
+    boundary_gradient[i] = gradient;
+}
+
+/// Boundary particles sampled on the scene's primitives, their cell structure and the
+/// fluid-to-boundary neighbour list.
+pub struct ParticleBoundary {
+    set: ParticleSet,
+    cells: CellStructure,
+    list: NeighborList,
+}
+
+impl ParticleBoundary {
+    /// Sample `primitives` at `spacing` (the fluid's), give each particle the support `h`,
+    /// sort them and compute their volumes. The boundary is static: this runs once.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        backend: &mut dyn Backend,
+        primitives: &[SdfPrimitive],
+        dim: u32,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        spacing: f64,
+        h: f64,
+        rho0: f64,
+    ) -> Result<Self, RuntimeError> {
+        // One layer, as Akinci et al. 2012 (see docs/solvers.md for thicker walls).
+        let layers = 1;
+        let positions = sampling::sample_surfaces(primitives, spacing, layers, dim, lo, hi);
+        let n = positions.len() / dim as usize;
+        let mut plan = FieldPlan::new("boundary");
+        plan.initialise("x", ElemType::Vec)?;
+        plan.initialise("h", ElemType::Real)?;
+        plan.add_module("particle boundary", &[&boundary_volume])?;
+        plan.validate()?;
+        let mut set = ParticleSet::allocate(backend, &plan, n)?;
+        set.upload(backend, "x", &HostData::Vec(positions))?;
+        set.upload(backend, "h", &HostData::Real(vec![h; n]))?;
+        let margin = 2.0 * h + layers as f64 * spacing;
+        let grid_lo = std::array::from_fn(|k| lo[k] - margin);
+        let grid_hi = std::array::from_fn(|k| hi[k] + margin);
+        let grid = CellGrid::new(dim, grid_lo, grid_hi, h).map_err(|e| {
+            RuntimeError::Backend(adasph_runtime::BackendError::Unsupported(format!("boundary grid: {e}")))
+        })?;
+        let mut cells = CellStructure::new();
+        cells.build(backend, &mut set, grid)?;
+        let mut own = NeighborList::new();
+        let nb = own.build(backend, &set, &set, &cells)?;
+        KernelLaunch::new(&boundary_volume, &set)
+            .real("rho0", rho0)
+            .neighbors(None, nb)
+            .run(backend)?;
+        own.release(backend);
+        Ok(ParticleBoundary {
+            set,
+            cells,
+            list: NeighborList::new(),
+        })
+    }
+
+    /// The boundary particles (fields x, h, psi).
+    pub fn set(&self) -> &ParticleSet {
+        &self.set
+    }
+}
+
+impl BoundaryModel for ParticleBoundary {
+    fn name(&self) -> &'static str {
+        "particles"
+    }
+
+    fn fluid_kernels(&self) -> Vec<&'static KernelMeta> {
+        vec![&particle_boundary_terms]
+    }
+
+    fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
+        let nb = self.list.build(backend, fluid, &self.set, &self.cells)?;
+        let missing = |f: &str| RuntimeError::NoSuchField {
+            set: "boundary".into(),
+            field: f.into(),
+        };
+        KernelLaunch::new(&particle_boundary_terms, fluid)
+            .other_set("Boundary", &self.set)
+            .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
+            .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
+            .buffer("boundary_psi", self.set.buffer("psi").ok_or_else(|| missing("psi"))?)
+            .neighbors(Some("Boundary"), nb)
+            .run(backend)?;
+        Ok(())
+    }
+
+    fn particles(&self) -> usize {
+        self.set.len()
+    }
+}

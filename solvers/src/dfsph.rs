@@ -1,0 +1,130 @@
+//! Divergence-free SPH (Bender & Koschier 2015, 2017): a divergence solver that makes the
+//! velocity field divergence-free and a constant-density solver on the predicted
+//! velocities, both Jacobi iterations with warm starts, stopping on a mean error tolerance.
+//! Written in pressures p (= kappa rho of the papers) with per-particle mass and support:
+//! a velocity update is v_i -= dt [sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij
+//! + beta (p_i / rho_i^2) g_b,i], with g_b the boundary model's gradient sum.
+
+use adasph_runtime::kernel;
+
+/// The DFSPH factor (Bender & Koschier 2017, eq. 9, with per-particle mass and the boundary
+/// gradient g_b): alpha_i = 1 / ((g_f + beta g_b) . (g_f + g_b) + sum_j m_i m_j |grad W_ij|^2),
+/// g_f = sum_j m_j grad W_ij; 0 for a particle without neighbours.
+#[kernel]
+pub fn dfsph_factor(
+    x: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    boundary_gradient: Field<Vec>,
+    beta: Param<Real>,
+    alpha: Out<Real>,
+) {
+    let mut gf = vec_zero();
+    let mut squares = 0.0;
+    for j in neighbors() {
+        let g = m[j] * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        gf += g;
+        squares += m[i] / m[j] * dot(g, g);
+    }
+    let gb = boundary_gradient[i];
+    let denominator = dot(gf + beta * gb, gf + gb) + squares;
+    alpha[i] = select(denominator > 1e-9, 1.0 / max(denominator, 1e-9), 0.0);
+}
+
+/// Constant-density step: predicted density rho*_i = rho_i + dt D rho_i / Dt from the current
+/// velocities (eq. 12), its compression e = max(rho* - rho0, 0) and the pressure increment
+/// dp_i = e rho_i^2 alpha_i / dt^2 (eq. 10 times rho_i), added to the step's pressure `p`
+/// (warm start included, for output) and to `p_step` (this step's increments only: the next
+/// step's warm start, as in SPlisHSPlasH). `deviation` = e / rho0 is the convergence measure.
+#[kernel]
+pub fn dfsph_density_pressure(
+    x: Field<Vec>,
+    v: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    alpha: Field<Real>,
+    boundary_gradient: Field<Vec>,
+    rho0: Param<Real>,
+    dt: Param<Real>,
+    deviation: Out<Real>,
+    dp: Out<Real>,
+    p: InOut<Real>,
+    p_step: InOut<Real>,
+) {
+    let mut rate = dot(v[i], boundary_gradient[i]);
+    for j in neighbors() {
+        rate += m[j] * dot(v[i] - v[j], grad_w(x[i] - x[j], 0.5 * (h[i] + h[j])));
+    }
+    let e = max(rho[i] + dt * rate - rho0, 0.0);
+    deviation[i] = e / rho0;
+    dp[i] = e * rho[i] * rho[i] * alpha[i] / (dt * dt);
+    p[i] += dp[i];
+    p_step[i] += dp[i];
+}
+
+/// Divergence step: the density change rate D rho_i / Dt (only compression, eq. 8),
+/// dp_i = max(D rho / Dt, 0) rho_i^2 alpha_i / dt, accumulated like the density step's, and
+/// `deviation` = dt max(D rho / Dt, 0) / rho0.
+#[kernel]
+pub fn dfsph_divergence_pressure(
+    x: Field<Vec>,
+    v: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    alpha: Field<Real>,
+    boundary_gradient: Field<Vec>,
+    rho0: Param<Real>,
+    dt: Param<Real>,
+    deviation: Out<Real>,
+    dp: Out<Real>,
+    pv: InOut<Real>,
+    pv_step: InOut<Real>,
+) {
+    let mut rate = dot(v[i], boundary_gradient[i]);
+    for j in neighbors() {
+        rate += m[j] * dot(v[i] - v[j], grad_w(x[i] - x[j], 0.5 * (h[i] + h[j])));
+    }
+    let e = max(rate, 0.0);
+    deviation[i] = dt * e / rho0;
+    dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
+    pv[i] += dp[i];
+    pv_step[i] += dp[i];
+}
+
+/// The velocity update of a pressure increment dp (both solvers and the warm starts).
+#[kernel]
+pub fn pressure_velocity_update(
+    x: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    dp: Field<Real>,
+    boundary_gradient: Field<Vec>,
+    beta: Param<Real>,
+    dt: Param<Real>,
+    v: InOut<Vec>,
+) {
+    let own = dp[i] / (rho[i] * rho[i]);
+    let mut acc = beta * own * boundary_gradient[i];
+    for j in neighbors() {
+        acc += m[j] * (own + dp[j] / (rho[j] * rho[j])) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+    }
+    v[i] -= dt * acc;
+}
+
+/// A warm start re-applies the last step's increments (Bender & Koschier 2017, sec. 4.4):
+/// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero.
+#[kernel]
+pub fn warm_start_pressure(scale: Param<Real>, p_step: InOut<Real>, dp: Out<Real>, p: Out<Real>) {
+    dp[i] = scale * p_step[i];
+    p[i] = dp[i];
+    p_step[i] = 0.0;
+}
+
+/// Sum of the per-particle deviations (the mean error is this over the count).
+#[kernel(reduce = sum)]
+pub fn deviation_sum(deviation: Field<Real>) -> Real {
+    deviation[i]
+}

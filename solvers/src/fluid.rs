@@ -1,0 +1,150 @@
+//! Kernels every fluid scheme shares: the summed density with its boundary part, forces
+//! other than pressure, time integration and the per-step statistics.
+
+use adasph_runtime::kernel;
+
+/// rho_i = sum_j m_j W_ij + rho_b,i: the fluid sum with the boundary model's contribution
+/// `boundary_density` (Akinci et al. 2012 eq. 4; Winchenbach et al. 2020 for SDF walls).
+#[kernel]
+pub fn fluid_density(x: Field<Vec>, m: Field<Real>, h: Field<Real>, boundary_density: Field<Real>, rho: Out<Real>) {
+    let mut sum = boundary_density[i];
+    for j in neighbors() {
+        sum += m[j] * w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+    }
+    rho[i] = sum;
+}
+
+/// a_i = g: the start of the non-pressure accelerations.
+#[kernel]
+pub fn gravity(g: Param<Vec>, a: Out<Vec>) {
+    a[i] = g;
+}
+
+/// XSPH viscosity as an acceleration (Schechter & Bridson 2012; SPlisHSPlasH's form):
+/// a_i += (c / dt) sum_j (m_j / rho_j) (v_j - v_i) W_ij.
+#[kernel]
+pub fn xsph_viscosity(
+    x: Field<Vec>,
+    v: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    coefficient: Param<Real>,
+    dt: Param<Real>,
+    a: InOut<Vec>,
+) {
+    let mut sum = vec_zero();
+    for j in neighbors() {
+        sum += (m[j] / rho[j]) * w(x[i] - x[j], 0.5 * (h[i] + h[j])) * (v[j] - v[i]);
+    }
+    a[i] += (coefficient / dt) * sum;
+}
+
+/// Monaghan's artificial viscosity (Monaghan 1992, eq. 4.2 with beta = 0):
+/// a_i -= sum_j m_j Pi_ij grad W_ij, Pi_ij = -alpha c h_ij mu_ij / rho_ij for approaching pairs,
+/// mu_ij = v_ij . x_ij / (|x_ij|^2 + 0.01 h_ij^2).
+#[kernel]
+pub fn artificial_viscosity(
+    x: Field<Vec>,
+    v: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    alpha: Param<Real>,
+    speed_of_sound: Param<Real>,
+    a: InOut<Vec>,
+) {
+    let mut acc = vec_zero();
+    for j in neighbors() {
+        let xij = x[i] - x[j];
+        let vij = v[i] - v[j];
+        let approach = dot(vij, xij);
+        if approach < 0.0 {
+            let hij = 0.5 * (h[i] + h[j]);
+            let mu = hij * approach / (dot(xij, xij) + 0.01 * hij * hij);
+            let pi_ij = -alpha * speed_of_sound * mu / (0.5 * (rho[i] + rho[j]));
+            acc -= m[j] * pi_ij * grad_w(xij, hij);
+        }
+    }
+    a[i] += acc;
+}
+
+/// Laplacian viscosity of Morris et al. 1997 (eq. 8), nu the kinematic viscosity:
+/// a_i += sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + 0.01 h^2) v_ij,
+/// with mu = rho nu (so (mu_i + mu_j) / (rho_i rho_j) = nu (1/rho_j + 1/rho_i)).
+#[kernel]
+pub fn laplacian_viscosity(
+    x: Field<Vec>,
+    v: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    rho: Field<Real>,
+    nu: Param<Real>,
+    a: InOut<Vec>,
+) {
+    let mut acc = vec_zero();
+    for j in neighbors() {
+        let xij = x[i] - x[j];
+        let hij = 0.5 * (h[i] + h[j]);
+        let grad = grad_w(xij, hij);
+        let factor = nu * (1.0 / rho[i] + 1.0 / rho[j]) * dot(xij, grad) / (dot(xij, xij) + 0.01 * hij * hij);
+        acc += m[j] * factor * (v[i] - v[j]);
+    }
+    a[i] += acc;
+}
+
+/// v_i += dt a_i.
+#[kernel]
+pub fn advance_velocity(a: Field<Vec>, dt: Param<Real>, v: InOut<Vec>) {
+    v[i] += dt * a[i];
+}
+
+/// x_i += dt v_i.
+#[kernel]
+pub fn advance_position(v: Field<Vec>, dt: Param<Real>, x: InOut<Vec>) {
+    x[i] += dt * v[i];
+}
+
+/// The largest speed (for the CFL condition and the blow-up check).
+#[kernel(reduce = max)]
+pub fn max_speed(v: Field<Vec>) -> Real {
+    length(v[i])
+}
+
+/// The smallest support radius (sets the CFL length).
+#[kernel(reduce = min)]
+pub fn min_support(h: Field<Real>) -> Real {
+    h[i]
+}
+
+/// Sum of 1/2 m v^2.
+#[kernel(reduce = sum)]
+pub fn kinetic_energy(m: Field<Real>, v: Field<Vec>) -> Real {
+    0.5 * m[i] * dot(v[i], v[i])
+}
+
+/// Sum over particles of max(rho_i / rho_0 - 1, 0).
+#[kernel(reduce = sum)]
+pub fn compression_sum(rho: Field<Real>, rho0: Param<Real>) -> Real {
+    max(rho[i] / rho0 - 1.0, 0.0)
+}
+
+/// The largest max(rho_i / rho_0 - 1, 0).
+#[kernel(reduce = max)]
+pub fn compression_max(rho: Field<Real>, rho0: Param<Real>) -> Real {
+    max(rho[i] / rho0 - 1.0, 0.0)
+}
+
+/// Particles outside the domain or with a non-finite position.
+#[kernel(reduce = sum)]
+pub fn escaped_count(x: Field<Vec>, domain_min: Param<Vec>, domain_max: Param<Vec>) -> u32 {
+    let mut outside = 0u32;
+    for k in 0..DIM {
+        let c = component(x[i], k);
+        // NaN fails both comparisons below.
+        if !(c >= component(domain_min, k) && c <= component(domain_max, k)) {
+            outside = 1;
+        }
+    }
+    outside
+}

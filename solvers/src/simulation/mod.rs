@@ -1,0 +1,485 @@
+//! The time loop: a scene's fluid, its boundary model, pressure solver and non-pressure
+//! modules on one backend, advanced step by step with the per-step statistics.
+
+pub mod pressure_solver;
+
+pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
+
+use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary};
+use crate::fluid::*;
+use crate::neighbors::{NeighborError, NeighborSearch};
+use adasph_runtime::output::Checkpoint;
+use adasph_runtime::scene::{BoundaryMethod, Scene, SolverKind, ViscosityKind};
+use adasph_runtime::{
+    Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
+    ParticleSet, RuntimeError,
+};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimulationError {
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    #[error(transparent)]
+    Neighbors(#[from] NeighborError),
+    #[error("step {step} (t = {time:.6} s): {reason}; the run stops here, the output written so far is intact")]
+    Diverged { step: u64, time: f64, reason: String },
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    #[error("scene: {0}")]
+    Unsupported(String),
+}
+
+impl From<adasph_runtime::FieldError> for SimulationError {
+    fn from(e: adasph_runtime::FieldError) -> Self {
+        SimulationError::Runtime(RuntimeError::Field(e))
+    }
+}
+
+impl From<BackendError> for SimulationError {
+    fn from(e: BackendError) -> Self {
+        SimulationError::Runtime(RuntimeError::Backend(e))
+    }
+}
+
+/// One row of stats.csv.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepStats {
+    pub step: u64,
+    pub time: f64,
+    pub dt: f64,
+    pub particles: usize,
+    pub fluid_mass: f64,
+    pub pressure_iterations: u32,
+    pub divergence_iterations: u32,
+    pub solver_density_error_percent: f64,
+    pub density_error_percent: f64,
+    pub density_error_max_percent: f64,
+    pub kinetic_energy: f64,
+    pub escaped: u32,
+    pub max_speed: f64,
+}
+
+impl StepStats {
+    /// The values in the order of `adasph_runtime::output::STEP_COLUMNS`.
+    pub fn row(&self) -> Vec<f64> {
+        vec![
+            self.step as f64,
+            self.time,
+            self.dt,
+            self.particles as f64,
+            self.fluid_mass,
+            self.pressure_iterations as f64,
+            self.divergence_iterations as f64,
+            self.solver_density_error_percent,
+            self.density_error_percent,
+            self.density_error_max_percent,
+            self.kinetic_energy,
+            self.escaped as f64,
+        ]
+    }
+}
+
+/// The non-pressure modules a scene enables (each allocates and launches only its kernels).
+fn viscosity_kernel(kind: ViscosityKind) -> Option<&'static KernelMeta> {
+    match kind {
+        ViscosityKind::None => None,
+        ViscosityKind::Xsph => Some(&xsph_viscosity),
+        ViscosityKind::Artificial => Some(&artificial_viscosity),
+        ViscosityKind::Laplacian => Some(&laplacian_viscosity),
+    }
+}
+
+/// The kernels every fluid runs.
+const CORE_KERNELS: &[&KernelMeta] = &[
+    &fluid_density,
+    &gravity,
+    &advance_velocity,
+    &advance_position,
+    &max_speed,
+    &min_support,
+    &kinetic_energy,
+    &compression_sum,
+    &compression_max,
+    &escaped_count,
+];
+
+/// The particle mass that makes a lattice of spacing `dx` have exactly the rest density:
+/// m = rho0 / sum_k W(k dx, h) over the lattice offsets k. With rho0 dx^d instead, the
+/// interior of a fresh block starts compressed by the kernel's lattice-sum error (4.6 % for
+/// Wendland C4 with h = 2 dx in 2-D) and the solvers' first steps react to that.
+pub fn lattice_mass(kind: adasph_runtime::SphKernelKind, dim: u32, dx: f64, h: f64, rho0: f64) -> f64 {
+    use adasph_runtime::SVec;
+    use adasph_runtime::sph_kernel::w_of;
+    let reach = (h / dx).ceil() as i64 + 1;
+    let mut sum = 0.0;
+    for a in -reach..=reach {
+        for b in -reach..=reach {
+            if dim == 2 {
+                sum += w_of::<f64, 2>(kind, SVec([a as f64 * dx, b as f64 * dx]), h);
+            } else {
+                for c in -reach..=reach {
+                    sum += w_of::<f64, 3>(kind, SVec([a as f64 * dx, b as f64 * dx, c as f64 * dx]), h);
+                }
+            }
+        }
+    }
+    rho0 / sum
+}
+
+pub struct Simulation {
+    scene: Scene,
+    backend: Box<dyn Backend>,
+    plan: FieldPlan,
+    fluid: ParticleSet,
+    search: NeighborSearch,
+    boundary: Box<dyn BoundaryModel>,
+    solver: Box<dyn PressureSolver>,
+    viscosity: Option<&'static KernelMeta>,
+    time: f64,
+    step: u64,
+    dt_previous: f64,
+    speed_limit: f64,
+}
+
+impl Simulation {
+    /// Build the scene on a backend: sample the fluid, the boundary, plan and allocate the
+    /// fields of the enabled modules only.
+    pub fn new(scene: Scene, selector: BackendSelector) -> Result<Self, SimulationError> {
+        let backend = adasph_backends::create_backend(selector, scene.dimension)?;
+        Self::with_backend(scene, backend)
+    }
+
+    pub fn with_backend(scene: Scene, mut backend: Box<dyn Backend>) -> Result<Self, SimulationError> {
+        let dim = scene.dimension;
+        backend.set_sph_kernel(scene.kernel);
+        let b = backend.as_mut();
+        let h = scene.support_radius();
+        let rho0 = scene.rest_density;
+        let sdf = scene.sdf_scene();
+        if !scene.mesh_shapes().is_empty() {
+            return Err(SimulationError::Unsupported(
+                "mesh boundaries are not supported by the simulation yet".into(),
+            ));
+        }
+        b.set_sdf(&sdf)?;
+        let boundary: Box<dyn BoundaryModel> = match scene.boundary.method {
+            BoundaryMethod::Particles => Box::new(ParticleBoundary::new(
+                b,
+                &sdf.primitives,
+                dim,
+                scene.domain.min,
+                scene.domain.max,
+                scene.particle_spacing,
+                h,
+                rho0,
+            )?),
+            BoundaryMethod::Sdf => Box::new(SdfBoundary::new(b, scene.kernel, dim, rho0)?),
+        };
+        let s = &scene.solver;
+        let height = (scene.domain.max[1] - scene.domain.min[1]).abs();
+        let g = scene.gravity.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let v_free_fall = (2.0 * g * height).sqrt();
+        let solver: Box<dyn PressureSolver> = match s.kind {
+            SolverKind::Dfsph => Box::new(Dfsph::from_spec(s)),
+            SolverKind::Wcsph => {
+                let c = if s.speed_of_sound > 0.0 {
+                    s.speed_of_sound
+                } else {
+                    10.0 * v_free_fall.max(1e-3)
+                };
+                let stiffness = if s.stiffness > 0.0 {
+                    s.stiffness
+                } else {
+                    rho0 * c * c / s.gamma
+                };
+                Box::new(Wcsph {
+                    stiffness,
+                    gamma: s.gamma,
+                    speed_of_sound: c,
+                    cfl: scene.time.cfl,
+                })
+            }
+            SolverKind::Iisph => {
+                return Err(SimulationError::Unsupported(
+                    "solver.kind = iisph is not implemented yet".into(),
+                ));
+            }
+        };
+        let viscosity = viscosity_kernel(scene.viscosity.kind);
+
+        let mut plan = FieldPlan::new("fluid");
+        for (name, ty) in [
+            ("x", ElemType::Vec),
+            ("v", ElemType::Vec),
+            ("m", ElemType::Real),
+            ("h", ElemType::Real),
+        ] {
+            plan.initialise(name, ty)?;
+        }
+        plan.add_module("core", CORE_KERNELS)?;
+        plan.add_module(&format!("boundary ({})", boundary.name()), &boundary.fluid_kernels())?;
+        plan.add_module(solver.name(), &solver.kernels())?;
+        if let Some(k) = viscosity {
+            plan.add_module("viscosity", &[k])?;
+        }
+        plan.validate()?;
+
+        let x = scene.fluid_positions();
+        let v = scene.fluid_velocities();
+        let n = x.len() / dim as usize;
+        let fluid = ParticleSet::allocate(b, &plan, n)?;
+        fluid.upload(b, "x", &HostData::Vec(x))?;
+        fluid.upload(b, "v", &HostData::Vec(v.clone()))?;
+        let mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
+        fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
+        fluid.upload(b, "h", &HostData::Real(vec![h; n]))?;
+        let v0 = v.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let margin = 4.0 * h;
+        let lo = std::array::from_fn(|k| scene.domain.min[k] - margin);
+        let hi = std::array::from_fn(|k| scene.domain.max[k] + margin);
+        Ok(Simulation {
+            search: NeighborSearch::new(dim, lo, hi),
+            speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
+            scene,
+            backend,
+            plan,
+            fluid,
+            boundary,
+            solver,
+            viscosity,
+            time: 0.0,
+            step: 0,
+            dt_previous: 0.0,
+        })
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+    pub fn particles(&self) -> usize {
+        self.fluid.len()
+    }
+    pub fn boundary_particles(&self) -> usize {
+        self.boundary.particles()
+    }
+    pub fn backend(&self) -> &dyn Backend {
+        self.backend.as_ref()
+    }
+    pub fn plan(&self) -> &FieldPlan {
+        &self.plan
+    }
+    /// The enabled modules and their kernels (the neighbour search's included).
+    pub fn modules(&self) -> Vec<(String, Vec<&'static KernelMeta>)> {
+        let mut m = vec![
+            ("neighbours".to_string(), NeighborSearch::KERNELS.to_vec()),
+            ("core".to_string(), CORE_KERNELS.to_vec()),
+            (
+                format!("boundary ({})", self.boundary.name()),
+                self.boundary.fluid_kernels(),
+            ),
+            (self.solver.name().to_string(), self.solver.kernels()),
+        ];
+        if let Some(k) = self.viscosity {
+            m.push(("viscosity".to_string(), vec![k]));
+        }
+        m
+    }
+    pub fn memory_report(&self) -> MemoryReport {
+        let scalar = if self.backend.selector() == BackendSelector::CpuF64 {
+            8
+        } else {
+            4
+        };
+        self.plan.memory_report(self.fluid.len(), scalar, self.scene.dimension)
+    }
+    /// A fluid field, downloaded (in the current, cell-sorted order).
+    pub fn download(&mut self, field: &str) -> Result<HostData, SimulationError> {
+        Ok(self.fluid.download(self.backend.as_mut(), field)?)
+    }
+
+    fn reduce_real(&mut self, kernel: &'static KernelMeta, rho0: Option<f64>) -> Result<f64, SimulationError> {
+        let mut l = KernelLaunch::new(kernel, &self.fluid);
+        if let Some(r) = rho0 {
+            l = l.real("rho0", r);
+        }
+        Ok(l.run(self.backend.as_mut())?.as_real().unwrap_or(f64::NAN))
+    }
+
+    /// Advance one time step.
+    pub fn step(&mut self) -> Result<StepStats, SimulationError> {
+        let rho0 = self.scene.rest_density;
+        let n = self.fluid.len();
+        let nb = self.search.update(self.backend.as_mut(), &mut self.fluid)?;
+        self.boundary.update(self.backend.as_mut(), &self.fluid)?;
+        KernelLaunch::new(&fluid_density, &self.fluid)
+            .neighbors(None, nb)
+            .run(self.backend.as_mut())?;
+        let count = n.max(1) as f64;
+        let density_error_percent = 100.0 * self.reduce_real(&compression_sum, Some(rho0))? / count;
+        let density_error_max_percent = 100.0 * self.reduce_real(&compression_max, Some(rho0))?.max(0.0);
+
+        let mut ctx = StepContext {
+            backend: self.backend.as_mut(),
+            fluid: &self.fluid,
+            neighbors: nb,
+            rest_density: rho0,
+            beta: self.solver.wall_pressure_factor(),
+            dt: self.dt_previous,
+            dt_previous: self.dt_previous,
+        };
+        let divergence = self.solver.prepare(&mut ctx)?;
+
+        // Non-pressure accelerations: gravity, then the enabled viscosity.
+        let b = self.backend.as_mut();
+        KernelLaunch::new(&gravity, &self.fluid)
+            .vec("g", self.scene.gravity)
+            .run(b)?;
+        let v_max = KernelLaunch::new(&max_speed, &self.fluid)
+            .run(b)?
+            .as_real()
+            .unwrap_or(f64::NAN);
+        if !v_max.is_finite() || v_max > self.speed_limit {
+            return Err(SimulationError::Diverged {
+                step: self.step + 1,
+                time: self.time,
+                reason: format!("the largest speed is {v_max} m/s (limit {:.1} m/s)", self.speed_limit),
+            });
+        }
+        let h_min = KernelLaunch::new(&min_support, &self.fluid)
+            .run(b)?
+            .as_real()
+            .unwrap_or(f64::NAN);
+        let t = &self.scene.time;
+        let spacing = h_min / self.scene.support_factor;
+        // CFL condition as SPlisHSPlasH states it: dt = cfl 0.4 (2 r) / v_max.
+        let mut dt = t.cfl * 0.4 * spacing / v_max.max(1e-9);
+        dt = dt.min(self.solver.max_dt(h_min)).clamp(t.dt_min, t.dt_max);
+        if self.step == 0 {
+            dt = dt.min(t.first_dt());
+        }
+        if let Some(k) = self.viscosity {
+            let mut l = KernelLaunch::new(k, &self.fluid).neighbors(None, nb);
+            l = match self.scene.viscosity.kind {
+                ViscosityKind::Xsph => l.real("coefficient", self.scene.viscosity.coefficient).real("dt", dt),
+                ViscosityKind::Artificial => {
+                    let c = 10.0 * (2.0 * 9.81 * (self.scene.domain.max[1] - self.scene.domain.min[1]).abs()).sqrt();
+                    l.real("alpha", self.scene.viscosity.coefficient)
+                        .real("speed_of_sound", c)
+                }
+                _ => l.real("nu", self.scene.viscosity.coefficient),
+            };
+            l.run(b)?;
+        }
+
+        let mut ctx = StepContext {
+            backend: self.backend.as_mut(),
+            fluid: &self.fluid,
+            neighbors: nb,
+            rest_density: rho0,
+            beta: self.solver.wall_pressure_factor(),
+            dt,
+            dt_previous: self.dt_previous,
+        };
+        let pressure = self.solver.pressure_step(&mut ctx)?;
+        let b = self.backend.as_mut();
+        KernelLaunch::new(&advance_position, &self.fluid)
+            .real("dt", dt)
+            .run(b)?;
+        self.boundary.after_advance(b, &self.fluid)?;
+
+        self.time += dt;
+        self.step += 1;
+        self.dt_previous = dt;
+        let kinetic = self.reduce_real(&kinetic_energy, None)?;
+        let b = self.backend.as_mut();
+        let escaped = KernelLaunch::new(&escaped_count, &self.fluid)
+            .vec("domain_min", self.scene.domain.min)
+            .vec("domain_max", self.scene.domain.max)
+            .run(b)?
+            .as_u32()
+            .unwrap_or(u32::MAX);
+        if !kinetic.is_finite() {
+            return Err(SimulationError::Diverged {
+                step: self.step,
+                time: self.time,
+                reason: "the kinetic energy is not finite".into(),
+            });
+        }
+        let fluid_mass = self.fluid_mass()?;
+        Ok(StepStats {
+            step: self.step,
+            time: self.time,
+            dt,
+            particles: n,
+            fluid_mass,
+            pressure_iterations: pressure.iterations,
+            divergence_iterations: divergence.iterations,
+            solver_density_error_percent: if self.solver.name() == "wcsph" {
+                density_error_percent
+            } else {
+                pressure.error_percent
+            },
+            density_error_percent,
+            density_error_max_percent,
+            kinetic_energy: kinetic,
+            escaped,
+            max_speed: v_max,
+        })
+    }
+
+    /// The total fluid mass, summed on the host in f64 in sorted order: independent of the
+    /// particle order, so it is exactly constant while no particle's mass changes.
+    pub fn fluid_mass(&mut self) -> Result<f64, SimulationError> {
+        let mut m = self.download("m")?.as_real().unwrap_or_default().to_vec();
+        m.sort_by(f64::total_cmp);
+        Ok(m.iter().sum())
+    }
+
+    /// Everything needed to continue bit for bit: time, step, the last dt and every field.
+    pub fn checkpoint(&mut self) -> Result<Checkpoint, SimulationError> {
+        let mut fields = Vec::new();
+        let names: Vec<String> = self.fluid.field_names().map(str::to_string).collect();
+        for f in names {
+            let data = self.download(&f)?;
+            fields.push((f, data));
+        }
+        Ok(Checkpoint {
+            step: self.step,
+            time: self.time,
+            dt: self.dt_previous,
+            scalars: vec![],
+            sets: vec![("fluid".to_string(), self.fluid.len(), fields)],
+        })
+    }
+
+    /// Continue from a checkpoint of the same scene.
+    pub fn restore(&mut self, c: &Checkpoint) -> Result<(), SimulationError> {
+        let (len, fields) = c
+            .set("fluid")
+            .ok_or_else(|| SimulationError::Checkpoint("no fluid set".into()))?;
+        if len != self.fluid.len() {
+            return Err(SimulationError::Checkpoint(format!(
+                "the checkpoint has {len} fluid particles, the scene {}",
+                self.fluid.len()
+            )));
+        }
+        for (name, data) in fields {
+            if self.fluid.buffer(name).is_none() {
+                return Err(SimulationError::Checkpoint(format!(
+                    "field `{name}` is not used by this scene's modules"
+                )));
+            }
+            self.fluid.upload(self.backend.as_mut(), name, data)?;
+        }
+        self.step = c.step;
+        self.time = c.time;
+        self.dt_previous = c.dt;
+        Ok(())
+    }
+}

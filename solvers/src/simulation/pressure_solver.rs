@@ -1,0 +1,236 @@
+//! The pressure solvers behind one trait: each turns the non-pressure accelerations into the
+//! velocities of the position update, and may correct the velocity divergence first.
+
+use crate::dfsph::*;
+use crate::fluid::advance_velocity;
+use crate::wcsph::{pressure_acceleration, tait_pressure};
+use adasph_runtime::scene::SolverSpec;
+use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError};
+
+/// What a solver sees of the step.
+pub struct StepContext<'a> {
+    pub backend: &'a mut dyn Backend,
+    pub fluid: &'a ParticleSet,
+    pub neighbors: NeighborBuffers,
+    pub rest_density: f64,
+    /// The wall pressure factor (see `boundary::PRESSURE_MIRROR`).
+    pub beta: f64,
+    pub dt: f64,
+    /// The previous step's dt (0 at the first step), for warm starts.
+    pub dt_previous: f64,
+}
+
+/// Iterations and the final error of a solve.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolveReport {
+    pub iterations: u32,
+    /// The solver's own measure at its last iteration, in percent.
+    pub error_percent: f64,
+}
+
+pub trait PressureSolver: Send {
+    fn name(&self) -> &'static str;
+    fn kernels(&self) -> Vec<&'static KernelMeta>;
+    /// After the densities are known, before the non-pressure forces (DFSPH: the factor and
+    /// the divergence solve). `dt` is still the previous step's.
+    fn prepare(&mut self, _ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
+        Ok(SolveReport::default())
+    }
+    /// The wall pressure factor beta of its pressure terms.
+    fn wall_pressure_factor(&self) -> f64 {
+        crate::boundary::PRESSURE_MIRROR
+    }
+    /// The largest stable dt of the solver itself (WCSPH: the speed of sound).
+    fn max_dt(&self, _min_support: f64) -> f64 {
+        f64::INFINITY
+    }
+    /// Given the non-pressure acceleration `a`, leave in `v` the velocity for x += dt v.
+    fn pressure_step(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError>;
+}
+
+/// WCSPH with the Tait equation (Becker & Teschner 2007).
+pub struct Wcsph {
+    pub stiffness: f64,
+    pub gamma: f64,
+    pub speed_of_sound: f64,
+    pub cfl: f64,
+}
+
+impl PressureSolver for Wcsph {
+    fn name(&self) -> &'static str {
+        "wcsph"
+    }
+    fn kernels(&self) -> Vec<&'static KernelMeta> {
+        vec![&tait_pressure, &pressure_acceleration]
+    }
+    fn max_dt(&self, min_support: f64) -> f64 {
+        // Acoustic CFL condition: a signal crosses at most a fraction of the support per step.
+        self.cfl * 0.4 * min_support / self.speed_of_sound
+    }
+    fn pressure_step(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
+        let b = &mut *ctx.backend;
+        KernelLaunch::new(&tait_pressure, ctx.fluid)
+            .real("rho0", ctx.rest_density)
+            .real("stiffness", self.stiffness)
+            .real("gamma", self.gamma)
+            .run(b)?;
+        KernelLaunch::new(&pressure_acceleration, ctx.fluid)
+            .real("beta", ctx.beta)
+            .neighbors(None, ctx.neighbors)
+            .run(b)?;
+        KernelLaunch::new(&advance_velocity, ctx.fluid)
+            .real("dt", ctx.dt)
+            .run(b)?;
+        Ok(SolveReport::default())
+    }
+}
+
+/// DFSPH (Bender & Koschier 2015, 2017).
+pub struct Dfsph {
+    pub density_tolerance_percent: f64,
+    pub divergence_tolerance_percent: f64,
+    pub min_iterations: u32,
+    pub max_iterations: u32,
+    pub warm_start: bool,
+    /// Whether the last density / divergence solve reached its tolerance: a solve that hit
+    /// the iteration limit (a violent start) leaves pressures that would kick the next step
+    /// twice if re-applied, so its warm start is skipped.
+    pub density_converged: bool,
+    pub divergence_converged: bool,
+}
+
+impl Dfsph {
+    pub fn from_spec(s: &SolverSpec) -> Self {
+        Dfsph {
+            density_converged: false,
+            divergence_converged: false,
+            density_tolerance_percent: s.density_tolerance_percent,
+            divergence_tolerance_percent: s.divergence_tolerance_percent,
+            min_iterations: s.min_iterations,
+            max_iterations: s.max_iterations,
+            warm_start: s.warm_start,
+        }
+    }
+
+    fn update_velocity(ctx: &mut StepContext<'_>) -> Result<(), RuntimeError> {
+        KernelLaunch::new(&pressure_velocity_update, ctx.fluid)
+            .real("beta", ctx.beta)
+            .real("dt", ctx.dt)
+            .neighbors(None, ctx.neighbors)
+            .run(&mut *ctx.backend)?;
+        Ok(())
+    }
+
+    /// Jacobi iterations of `pressure_kernel` + velocity update until the mean deviation is
+    /// under `tolerance_percent` (and at least `min_iterations` were made).
+    fn iterate(
+        &self,
+        ctx: &mut StepContext<'_>,
+        pressure_kernel: &'static KernelMeta,
+        tolerance_percent: f64,
+    ) -> Result<SolveReport, RuntimeError> {
+        let n = ctx.fluid.len().max(1) as f64;
+        let mut report = SolveReport::default();
+        while report.iterations < self.max_iterations {
+            KernelLaunch::new(pressure_kernel, ctx.fluid)
+                .real("rho0", ctx.rest_density)
+                .real("dt", ctx.dt)
+                .neighbors(None, ctx.neighbors)
+                .run(&mut *ctx.backend)?;
+            let sum = KernelLaunch::new(&deviation_sum, ctx.fluid).run(&mut *ctx.backend)?;
+            report.error_percent = 100.0 * sum.as_real().unwrap_or(f64::NAN) / n;
+            if report.iterations >= self.min_iterations && report.error_percent <= tolerance_percent {
+                break;
+            }
+            Self::update_velocity(ctx)?;
+            report.iterations += 1;
+        }
+        Ok(report)
+    }
+
+    /// Start the pressure `total` and the increments `step` of a solve: from the last step's
+    /// increments times `scale` (applied to the velocities), or from zero.
+    fn start_from(
+        &self,
+        ctx: &mut StepContext<'_>,
+        total: &str,
+        step: &str,
+        scale: f64,
+        converged: bool,
+    ) -> Result<(), RuntimeError> {
+        let buffer = |name: &str| {
+            ctx.fluid.buffer(name).ok_or_else(|| RuntimeError::NoSuchField {
+                set: ctx.fluid.name().into(),
+                field: name.into(),
+            })
+        };
+        let (total, step) = (buffer(total)?, buffer(step)?);
+        if self.warm_start && converged && ctx.dt_previous > 0.0 {
+            KernelLaunch::new(&warm_start_pressure, ctx.fluid)
+                .buffer("p", total)
+                .buffer("p_step", step)
+                .real("scale", scale)
+                .run(&mut *ctx.backend)?;
+            Self::update_velocity(ctx)?;
+        } else {
+            for id in [total, step] {
+                ctx.backend.fill(id, adasph_runtime::ParamValue::Real(0.0))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl PressureSolver for Dfsph {
+    fn name(&self) -> &'static str {
+        "dfsph"
+    }
+    fn kernels(&self) -> Vec<&'static KernelMeta> {
+        vec![
+            &dfsph_factor,
+            &dfsph_density_pressure,
+            &dfsph_divergence_pressure,
+            &pressure_velocity_update,
+            &warm_start_pressure,
+            &deviation_sum,
+        ]
+    }
+
+    /// beta = 1 (SPlisHSPlasH's choice): with beta = 2 the factor's (g_f + 2 g_b) . (g_f + g_b)
+    /// can vanish for a particle whose wall over-compensates its fluid neighbours, and alpha
+    /// explodes; with 1 it is a square.
+    fn wall_pressure_factor(&self) -> f64 {
+        1.0
+    }
+
+    fn prepare(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
+        KernelLaunch::new(&dfsph_factor, ctx.fluid)
+            .real("beta", ctx.beta)
+            .neighbors(None, ctx.neighbors)
+            .run(&mut *ctx.backend)?;
+        if ctx.dt_previous <= 0.0 {
+            return Ok(SolveReport::default());
+        }
+        // The divergence solve runs with the previous step's dt on the velocities it produced
+        // (Bender & Koschier 2017, Alg. 1, moved to the start of the next step).
+        let dt = ctx.dt;
+        ctx.dt = ctx.dt_previous;
+        // Half of the last divergence pressure, as SPlisHSPlasH does.
+        self.start_from(ctx, "pv", "pv_step", 0.5, self.divergence_converged)?;
+        let report = self.iterate(ctx, &dfsph_divergence_pressure, self.divergence_tolerance_percent);
+        ctx.dt = dt;
+        let report = report?;
+        self.divergence_converged = report.iterations < self.max_iterations;
+        Ok(report)
+    }
+
+    fn pressure_step(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
+        KernelLaunch::new(&advance_velocity, ctx.fluid)
+            .real("dt", ctx.dt)
+            .run(&mut *ctx.backend)?;
+        self.start_from(ctx, "p", "p_step", 1.0, self.density_converged)?;
+        let report = self.iterate(ctx, &dfsph_density_pressure, self.density_tolerance_percent)?;
+        self.density_converged = report.iterations < self.max_iterations;
+        Ok(report)
+    }
+}

@@ -1,8 +1,0 @@
-use adasph_runtime::kernel;
-
-#[kernel(reduce = max)]
-pub fn bad(v: Field<Vec>) -> Real {
-    length(v[i]);
-}
-
-fn main() {}
