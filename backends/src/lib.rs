@@ -31,12 +31,22 @@ pub fn test_backend(selector: BackendSelector, dim: u32) -> Option<Box<dyn Backe
         Ok(b) => {
             if selector == BackendSelector::Gpu {
                 static ONCE: std::sync::Once = std::sync::Once::new();
-                ONCE.call_once(|| eprintln!("adasph: GPU tests run on adapter: {}", b.device_name()));
+                // Straight to the process's stderr: the test harness captures `eprintln!`, and
+                // CI's log should name the adapter.
+                ONCE.call_once(|| {
+                    use std::io::Write;
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "adasph: GPU tests run on adapter: {}",
+                        b.device_name()
+                    );
+                });
             }
             Some(b)
         }
         Err(e) if selector == BackendSelector::Gpu && !gpu_required() => {
-            eprintln!("adasph: GPU test skipped: {e}");
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "adasph: GPU test skipped: {e}");
             None
         }
         Err(e) => panic!("adasph: cannot create the {selector} backend: {e}"),

@@ -279,7 +279,7 @@ mod tests {
     /// Compares sort strategies (best of 10):
     /// `cargo test --release -p adasph-backends sort_strategy -- --ignored --nocapture`.
     #[test]
-    #[ignore]
+    #[ignore = "a timing comparison of sort strategies, run by hand with -- --ignored --nocapture"]
     fn sort_strategy_timing() {
         let n = 1_000_000;
         let mut nearly: Vec<u32> = lcg(n, 2).iter().map(|k| k >> 2).collect();
