@@ -23,6 +23,10 @@ pub trait BoundaryModel: Send {
     fn name(&self) -> &'static str;
     /// The kernels it launches on the fluid set (for the fluid's field plan).
     fn fluid_kernels(&self) -> Vec<&'static KernelMeta>;
+    /// Kernels it launches once, on its own data, when it is built.
+    fn setup_kernels(&self) -> Vec<&'static KernelMeta> {
+        Vec::new()
+    }
     /// Compute `boundary_density` and `boundary_gradient` for the fluid's current positions.
     fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError>;
     /// Called after positions advance.

@@ -113,6 +113,10 @@ impl BoundaryModel for ParticleBoundary {
         vec![&particle_boundary_terms]
     }
 
+    fn setup_kernels(&self) -> Vec<&'static KernelMeta> {
+        vec![&boundary_volume]
+    }
+
     fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
         let nb = self.list.build(backend, fluid, &self.set, &self.cells)?;
         let missing = |f: &str| RuntimeError::NoSuchField {

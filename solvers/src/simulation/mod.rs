@@ -274,6 +274,18 @@ impl Simulation {
     pub fn plan(&self) -> &FieldPlan {
         &self.plan
     }
+    /// Every kernel of the enabled modules, each once: at most one pipeline each.
+    pub fn enabled_kernels(&self) -> Vec<&'static KernelMeta> {
+        let mut all: Vec<&'static KernelMeta> = Vec::new();
+        let setup = self.boundary.setup_kernels();
+        for k in self.modules().into_iter().flat_map(|(_, k)| k).chain(setup) {
+            if !all.iter().any(|q| std::ptr::eq(*q, k)) {
+                all.push(k);
+            }
+        }
+        all
+    }
+
     /// The enabled modules and their kernels (the neighbour search's included).
     pub fn modules(&self) -> Vec<(String, Vec<&'static KernelMeta>)> {
         let mut m = vec![
@@ -453,7 +465,7 @@ impl Simulation {
             step: self.step,
             time: self.time,
             dt: self.dt_previous,
-            scalars: vec![],
+            scalars: self.solver.state(),
             sets: vec![("fluid".to_string(), self.fluid.len(), fields)],
         })
     }
@@ -477,6 +489,7 @@ impl Simulation {
             }
             self.fluid.upload(self.backend.as_mut(), name, data)?;
         }
+        self.solver.restore_state(&c.scalars);
         self.step = c.step;
         self.time = c.time;
         self.dt_previous = c.dt;

@@ -46,6 +46,11 @@ pub trait PressureSolver: Send {
     }
     /// Given the non-pressure acceleration `a`, leave in `v` the velocity for x += dt v.
     fn pressure_step(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError>;
+    /// Host-side state a checkpoint must carry to continue bit for bit.
+    fn state(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
+    fn restore_state(&mut self, _state: &[(String, f64)]) {}
 }
 
 /// WCSPH with the Tait equation (Becker & Teschner 2007).
@@ -201,6 +206,26 @@ impl PressureSolver for Dfsph {
     /// explodes; with 1 it is a square.
     fn wall_pressure_factor(&self) -> f64 {
         1.0
+    }
+
+    fn state(&self) -> Vec<(String, f64)> {
+        vec![
+            ("dfsph_density_converged".into(), self.density_converged as u8 as f64),
+            (
+                "dfsph_divergence_converged".into(),
+                self.divergence_converged as u8 as f64,
+            ),
+        ]
+    }
+
+    fn restore_state(&mut self, state: &[(String, f64)]) {
+        for (name, value) in state {
+            match name.as_str() {
+                "dfsph_density_converged" => self.density_converged = *value != 0.0,
+                "dfsph_divergence_converged" => self.divergence_converged = *value != 0.0,
+                _ => {}
+            }
+        }
     }
 
     fn prepare(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
