@@ -102,6 +102,9 @@ pub struct Dfsph {
     /// twice if re-applied, so its warm start is skipped.
     pub density_converged: bool,
     pub divergence_converged: bool,
+    /// The dt each solve last ran with: warm starts rescale to the current dt.
+    pub density_dt: f64,
+    pub divergence_dt: f64,
 }
 
 impl Dfsph {
@@ -109,6 +112,8 @@ impl Dfsph {
         Dfsph {
             density_converged: false,
             divergence_converged: false,
+            density_dt: 0.0,
+            divergence_dt: 0.0,
             density_tolerance_percent: s.density_tolerance_percent,
             divergence_tolerance_percent: s.divergence_tolerance_percent,
             min_iterations: s.min_iterations,
@@ -186,6 +191,11 @@ impl Dfsph {
     }
 }
 
+/// old / new, 0 when there was no old step.
+fn ratio(old: f64, new: f64) -> f64 {
+    if old > 0.0 && new > 0.0 { old / new } else { 0.0 }
+}
+
 impl PressureSolver for Dfsph {
     fn name(&self) -> &'static str {
         "dfsph"
@@ -215,6 +225,8 @@ impl PressureSolver for Dfsph {
                 "dfsph_divergence_converged".into(),
                 self.divergence_converged as u8 as f64,
             ),
+            ("dfsph_density_dt".into(), self.density_dt),
+            ("dfsph_divergence_dt".into(), self.divergence_dt),
         ]
     }
 
@@ -223,6 +235,8 @@ impl PressureSolver for Dfsph {
             match name.as_str() {
                 "dfsph_density_converged" => self.density_converged = *value != 0.0,
                 "dfsph_divergence_converged" => self.divergence_converged = *value != 0.0,
+                "dfsph_density_dt" => self.density_dt = *value,
+                "dfsph_divergence_dt" => self.divergence_dt = *value,
                 _ => {}
             }
         }
@@ -240,9 +254,12 @@ impl PressureSolver for Dfsph {
         // (Bender & Koschier 2017, Alg. 1, moved to the start of the next step).
         let dt = ctx.dt;
         ctx.dt = ctx.dt_previous;
-        // Half of the last divergence pressure, as SPlisHSPlasH does.
-        self.start_from(ctx, "pv", "pv_step", 0.5, self.divergence_converged)?;
+        // As SPlisHSPlasH: half of the last divergence correction, as the same velocity change
+        // (dp dt kept), since it is a velocity correction, not a physical pressure.
+        let scale = 0.5 * ratio(self.divergence_dt, ctx.dt);
+        self.start_from(ctx, "pv", "pv_step", scale, self.divergence_converged)?;
         let report = self.iterate(ctx, &dfsph_divergence_pressure, self.divergence_tolerance_percent);
+        self.divergence_dt = ctx.dt;
         ctx.dt = dt;
         let report = report?;
         self.divergence_converged = report.iterations < self.max_iterations;
@@ -253,8 +270,13 @@ impl PressureSolver for Dfsph {
         KernelLaunch::new(&advance_velocity, ctx.fluid)
             .real("dt", ctx.dt)
             .run(&mut *ctx.backend)?;
-        self.start_from(ctx, "p", "p_step", 1.0, self.density_converged)?;
+        // As SPlisHSPlasH: the last correction as the same displacement (dp dt^2 kept). With
+        // the pressure itself kept instead, a growing CFL step re-applies more than was needed
+        // and the scheme gains energy at CFL factor 1.
+        let scale = ratio(self.density_dt, ctx.dt).powi(2);
+        self.start_from(ctx, "p", "p_step", scale, self.density_converged)?;
         let report = self.iterate(ctx, &dfsph_density_pressure, self.density_tolerance_percent)?;
+        self.density_dt = ctx.dt;
         self.density_converged = report.iterations < self.max_iterations;
         Ok(report)
     }
