@@ -155,6 +155,9 @@ impl Body {
         {
             return err(p.span(), "unsupported pattern: bind one name");
         }
+        if self.in_kernel && ident == "i" {
+            return err(ident.span(), "`i` is the particle index and cannot be redeclared");
+        }
         let Some(init) = &local.init else {
             return err(local.span(), format!("`let {ident}` needs an initial value"));
         };
@@ -413,6 +416,9 @@ impl Body {
                 );
             }
         };
+        if self.in_kernel && var == "i" {
+            return err(var.span(), "`i` is the particle index and cannot name a loop variable");
+        }
         match strip_paren(&f.expr) {
             syn::Expr::Call(call) => {
                 let fname = match &*call.func {
@@ -993,7 +999,15 @@ impl Body {
                     e.ty = Ty::Real;
                     return Ok(());
                 }
-                ExprKind::LitInt(_) if want.is_int() => {
+                ExprKind::LitInt(v) if want.is_int() => {
+                    let limit = if want == Ty::U32 {
+                        u32::MAX as u64
+                    } else {
+                        i32::MAX as u64
+                    };
+                    if *v > limit {
+                        return err(e.span, format!("literal `{v}` does not fit `{}`", want.name()));
+                    }
                     e.ty = want;
                     return Ok(());
                 }
@@ -1061,6 +1075,12 @@ fn lit_expr(lit: &syn::Lit, span: Span) -> Result<Expr> {
                 return err(span, format!("unsupported literal suffix `{suffix}`"));
             }
             let v: f64 = f.base10_parse()?;
+            if !(v.abs() <= f32::MAX as f64) {
+                return err(
+                    span,
+                    format!("literal `{v:e}` does not fit the f32 the GPU computes in"),
+                );
+            }
             Ok(Expr {
                 kind: ExprKind::LitFloat(v),
                 ty: Ty::Real,
