@@ -1075,7 +1075,7 @@ fn lit_expr(lit: &syn::Lit, span: Span) -> Result<Expr> {
                 return err(span, format!("unsupported literal suffix `{suffix}`"));
             }
             let v: f64 = f.base10_parse()?;
-            if !(v.abs() <= f32::MAX as f64) {
+            if v.abs() > f32::MAX as f64 {
                 return err(
                     span,
                     format!("literal `{v:e}` does not fit the f32 the GPU computes in"),
