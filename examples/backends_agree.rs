@@ -40,7 +40,7 @@ fn max_acceleration(a: Field<Vec>) -> Real {
     length(a[i])
 }
 
-/// One backend's results: its selector, device, densities, accelerations and max |a|.
+/// One backend's results: its selector, densities and accelerations (flattened).
 struct Run {
     selector: BackendSelector,
     rho: Vec<f64>,

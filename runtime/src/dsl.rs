@@ -15,42 +15,26 @@ pub trait DslNum: Copy {
     }
 }
 
-impl DslNum for f32 {
-    fn dsl_abs(self) -> Self {
-        self.abs()
-    }
-    fn dsl_min(self, o: Self) -> Self {
-        self.min(o)
-    }
-    fn dsl_max(self, o: Self) -> Self {
-        self.max(o)
-    }
+macro_rules! impl_dsl_num {
+    ($($t:ty => $abs:ident),*) => {$(
+        impl DslNum for $t {
+            fn dsl_abs(self) -> Self {
+                self.$abs()
+            }
+            fn dsl_min(self, o: Self) -> Self {
+                self.min(o)
+            }
+            fn dsl_max(self, o: Self) -> Self {
+                self.max(o)
+            }
+        }
+    )*};
 }
-impl DslNum for f64 {
-    fn dsl_abs(self) -> Self {
-        self.abs()
-    }
-    fn dsl_min(self, o: Self) -> Self {
-        self.min(o)
-    }
-    fn dsl_max(self, o: Self) -> Self {
-        self.max(o)
-    }
-}
+impl_dsl_num!(f32 => abs, f64 => abs, i32 => wrapping_abs);
+
 impl DslNum for u32 {
     fn dsl_abs(self) -> Self {
         self
-    }
-    fn dsl_min(self, o: Self) -> Self {
-        self.min(o)
-    }
-    fn dsl_max(self, o: Self) -> Self {
-        self.max(o)
-    }
-}
-impl DslNum for i32 {
-    fn dsl_abs(self) -> Self {
-        self.wrapping_abs()
     }
     fn dsl_min(self, o: Self) -> Self {
         self.min(o)
@@ -71,52 +55,34 @@ pub trait DslInt: Copy {
     fn dsl_shr(self, s: u32) -> Self;
 }
 
-impl DslInt for u32 {
-    fn dsl_add(self, o: Self) -> Self {
-        self.wrapping_add(o)
-    }
-    fn dsl_sub(self, o: Self) -> Self {
-        self.wrapping_sub(o)
-    }
-    fn dsl_mul(self, o: Self) -> Self {
-        self.wrapping_mul(o)
-    }
-    fn dsl_div(self, o: Self) -> Self {
-        self.checked_div(o).unwrap_or(self)
-    }
-    fn dsl_rem(self, o: Self) -> Self {
-        self.checked_rem(o).unwrap_or(0)
-    }
-    fn dsl_shl(self, s: u32) -> Self {
-        self.wrapping_shl(s)
-    }
-    fn dsl_shr(self, s: u32) -> Self {
-        self.wrapping_shr(s)
-    }
+macro_rules! impl_dsl_int {
+    ($($t:ty),*) => {$(
+        impl DslInt for $t {
+            fn dsl_add(self, o: Self) -> Self {
+                self.wrapping_add(o)
+            }
+            fn dsl_sub(self, o: Self) -> Self {
+                self.wrapping_sub(o)
+            }
+            fn dsl_mul(self, o: Self) -> Self {
+                self.wrapping_mul(o)
+            }
+            fn dsl_div(self, o: Self) -> Self {
+                if o == 0 { self } else { self.wrapping_div(o) }
+            }
+            fn dsl_rem(self, o: Self) -> Self {
+                if o == 0 { 0 } else { self.wrapping_rem(o) }
+            }
+            fn dsl_shl(self, s: u32) -> Self {
+                self.wrapping_shl(s)
+            }
+            fn dsl_shr(self, s: u32) -> Self {
+                self.wrapping_shr(s)
+            }
+        }
+    )*};
 }
-impl DslInt for i32 {
-    fn dsl_add(self, o: Self) -> Self {
-        self.wrapping_add(o)
-    }
-    fn dsl_sub(self, o: Self) -> Self {
-        self.wrapping_sub(o)
-    }
-    fn dsl_mul(self, o: Self) -> Self {
-        self.wrapping_mul(o)
-    }
-    fn dsl_div(self, o: Self) -> Self {
-        if o == 0 { self } else { self.wrapping_div(o) }
-    }
-    fn dsl_rem(self, o: Self) -> Self {
-        if o == 0 { 0 } else { self.wrapping_rem(o) }
-    }
-    fn dsl_shl(self, s: u32) -> Self {
-        self.wrapping_shl(s)
-    }
-    fn dsl_shr(self, s: u32) -> Self {
-        self.wrapping_shr(s)
-    }
-}
+impl_dsl_int!(u32, i32);
 
 /// Conversions between the DSL's numeric types (`as`, `to_real`, `to_u32`, `to_i32`).
 pub trait DslCast: Copy {

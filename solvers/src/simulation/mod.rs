@@ -139,6 +139,8 @@ pub struct Simulation {
     step: u64,
     dt_previous: f64,
     speed_limit: f64,
+    /// 10 times the free-fall speed over the domain's height (WCSPH and artificial viscosity).
+    speed_of_sound: f64,
 }
 
 impl Simulation {
@@ -179,14 +181,15 @@ impl Simulation {
         let height = (scene.domain.max[1] - scene.domain.min[1]).abs();
         let g = scene.gravity.iter().map(|c| c * c).sum::<f64>().sqrt();
         let v_free_fall = (2.0 * g * height).sqrt();
+        let speed_of_sound = if s.speed_of_sound > 0.0 {
+            s.speed_of_sound
+        } else {
+            10.0 * v_free_fall.max(1e-3)
+        };
         let solver: Box<dyn PressureSolver> = match s.kind {
             SolverKind::Dfsph => Box::new(Dfsph::from_spec(s)),
             SolverKind::Wcsph => {
-                let c = if s.speed_of_sound > 0.0 {
-                    s.speed_of_sound
-                } else {
-                    10.0 * v_free_fall.max(1e-3)
-                };
+                let c = speed_of_sound;
                 let stiffness = if s.stiffness > 0.0 {
                     s.stiffness
                 } else {
@@ -240,6 +243,7 @@ impl Simulation {
         Ok(Simulation {
             search: NeighborSearch::new(dim, lo, hi),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
+            speed_of_sound,
             scene,
             backend,
             plan,
@@ -344,6 +348,7 @@ impl Simulation {
             beta: self.solver.wall_pressure_factor(),
             dt: self.dt_previous,
             dt_previous: self.dt_previous,
+            density_error_percent,
         };
         let divergence = self.solver.prepare(&mut ctx)?;
 
@@ -379,11 +384,9 @@ impl Simulation {
             let mut l = KernelLaunch::new(k, &self.fluid).neighbors(None, nb);
             l = match self.scene.viscosity.kind {
                 ViscosityKind::Xsph => l.real("coefficient", self.scene.viscosity.coefficient).real("dt", dt),
-                ViscosityKind::Artificial => {
-                    let c = 10.0 * (2.0 * 9.81 * (self.scene.domain.max[1] - self.scene.domain.min[1]).abs()).sqrt();
-                    l.real("alpha", self.scene.viscosity.coefficient)
-                        .real("speed_of_sound", c)
-                }
+                ViscosityKind::Artificial => l
+                    .real("alpha", self.scene.viscosity.coefficient)
+                    .real("speed_of_sound", self.speed_of_sound),
                 _ => l.real("nu", self.scene.viscosity.coefficient),
             };
             l.run(b)?;
@@ -397,6 +400,7 @@ impl Simulation {
             beta: self.solver.wall_pressure_factor(),
             dt,
             dt_previous: self.dt_previous,
+            density_error_percent,
         };
         let pressure = self.solver.pressure_step(&mut ctx)?;
         let b = self.backend.as_mut();
@@ -432,11 +436,7 @@ impl Simulation {
             fluid_mass,
             pressure_iterations: pressure.iterations,
             divergence_iterations: divergence.iterations,
-            solver_density_error_percent: if self.solver.name() == "wcsph" {
-                density_error_percent
-            } else {
-                pressure.error_percent
-            },
+            solver_density_error_percent: pressure.error_percent,
             density_error_percent,
             density_error_max_percent,
             kinetic_energy: kinetic,

@@ -18,6 +18,8 @@ pub struct StepContext<'a> {
     pub dt: f64,
     /// The previous step's dt (0 at the first step), for warm starts.
     pub dt_previous: f64,
+    /// 100 mean max(rho / rho0 - 1, 0) of the densities at the start of the step.
+    pub density_error_percent: f64,
 }
 
 /// Iterations and the final error of a solve.
