@@ -264,6 +264,8 @@ fn defaults() {
         (0.4, 1e-6, 0.005, 0.0)
     );
     assert_eq!(s.time.first_dt(), 0.0005);
+    assert_eq!(s.time.gravity_ramp, 0.0);
+    assert_eq!(s.time.gravity_fraction(0.0), 1.0);
     assert_eq!(s.output.frame_rate, 30.0);
     assert!(s.output.vtk && s.output.png);
     assert_eq!(s.output.checkpoint_every_frames, 0);
@@ -640,6 +642,23 @@ fn error_dt_min_above_dt_max() {
     assert!(e.message.contains("0.001"), "{e}");
     assert_error(&["time.dt_max=0"], "time.dt_max", "0");
     assert_error(&["time.dt_initial=1"], "time.dt_initial", "1");
+}
+
+#[test]
+fn error_negative_gravity_ramp() {
+    assert_error(&["time.gravity_ramp=-1"], "time.gravity_ramp", "-1");
+}
+
+#[test]
+fn gravity_ramp_follows_the_damping_factor() {
+    let s = parse_value(&base(), &["time.gravity_ramp=0.5"]).unwrap();
+    let t = &s.time;
+    assert_eq!(t.gravity_fraction(0.0), 0.0);
+    // Half way the sine is at 0: half of gravity.
+    assert!((t.gravity_fraction(0.25) - 0.5).abs() < 1e-15);
+    assert!((t.gravity_fraction(0.125) - 0.5 * (1.0 - (std::f64::consts::PI / 4.0).cos())).abs() < 1e-15);
+    assert_eq!(t.gravity_fraction(0.5), 1.0);
+    assert_eq!(t.gravity_fraction(2.0), 1.0);
 }
 
 #[test]

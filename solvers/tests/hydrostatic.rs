@@ -177,6 +177,8 @@ fn check(label: &str, dim: u32, overrides: &[&str], gradient_tolerance: f64, res
         "{label}: dp/dy = {} rho0 g",
         c.gradient_ratio
     );
+    // The criterion: the pressure below the surface within 2 % of rho0 g (H - y).
+    assert!(c.probe_l2 < 0.02, "{label}: probe pressures off by {} (L2)", c.probe_l2);
     // Linear in depth: the profile is hydrostatic, not just its mean slope.
     assert!(
         c.fit_l2 < 0.03,
@@ -220,7 +222,7 @@ fn dfsph_column_with_particle_walls_is_hydrostatic() {
 }
 
 #[test]
-#[ignore = "known defect: WCSPH with SDF walls still sloshes at 0.9 s (rms speed 18 cm/s)"]
+#[ignore = "known defect: WCSPH with SDF walls still sloshes at 0.9 s (rms speed 16 cm/s, probe L2 7.3 %)"]
 fn wcsph_column_with_sdf_walls_is_hydrostatic() {
     check(
         "WCSPH 2-D, SDF walls",
@@ -238,38 +240,6 @@ fn wcsph_column_with_particle_walls_is_hydrostatic() {
         2,
         &with(COLUMN_2D, &["boundary.method=\"particles\"", "solver.kind=\"wcsph\""]),
         0.02,
-        0.1,
-    );
-}
-
-const COLUMN_3D: &[&str] = &[
-    "support_factor=3",
-    "fluid[0].max=[0.1,0.2,0.1]",
-    "boundary.shapes[0].box.max=[0.1,0.25,0.1]",
-    "domain.max=[0.15,0.3,0.15]",
-];
-
-#[test]
-#[ignore = "known defect: 3-D SDF walls support the column 8 % short (gradient 0.92 rho0 g)"]
-fn dfsph_column_3d_with_sdf_walls_is_hydrostatic() {
-    check(
-        "DFSPH 3-D, SDF walls",
-        3,
-        &with(COLUMN_3D, &["boundary.method=\"sdf\""]),
-        0.02,
-        0.05,
-    );
-}
-
-#[test]
-fn dfsph_column_3d_with_particle_walls_is_hydrostatic() {
-    check(
-        "DFSPH 3-D, particle walls",
-        3,
-        &with(COLUMN_3D, &["boundary.method=\"particles\""]),
-        // The 3-D column is coarse (10 particles across, h = 3 dx) and settles for 0.4 s only
-        // (rms speed 7 cm/s at the end).
-        0.06,
         0.1,
     );
 }
@@ -297,8 +267,44 @@ fn iisph_column_with_particle_walls_is_hydrostatic() {
     );
 }
 
+/// The 3-D column: 10 x 20 x 10 particles, h = 2.5 dx, gravity ramped in over 0.2 s as in the
+/// set-up of Adami, Hu & Adams (2012). (h = 3 dx makes IISPH's relaxed Jacobi iterations
+/// diverge: docs/solvers.md, Known limits.)
+const COLUMN_3D: &[&str] = &[
+    "support_factor=2.5",
+    "time.gravity_ramp=0.2",
+    "fluid[0].max=[0.1,0.2,0.1]",
+    "boundary.shapes[0].box.max=[0.1,0.25,0.1]",
+    "domain.max=[0.15,0.3,0.15]",
+];
+
+// The 3-D columns are coarse (10 particles across) and still move at an rms speed of 5 to
+// 7 cm/s at 0.5 s, so their gradient is looser than in 2-D.
+
 #[test]
-#[ignore = "known defect: IISPH diverges in the 3-D column with particle walls (step 21, t = 0.027 s)"]
+#[ignore = "known defect: 3-D SDF walls, probe L2 3.6 %, gradient 1.068 rho0 g, rms speed 19 cm/s at 0.5 s"]
+fn dfsph_column_3d_with_sdf_walls_is_hydrostatic() {
+    check(
+        "DFSPH 3-D, SDF walls",
+        3,
+        &with(COLUMN_3D, &["boundary.method=\"sdf\""]),
+        0.06,
+        0.1,
+    );
+}
+
+#[test]
+fn dfsph_column_3d_with_particle_walls_is_hydrostatic() {
+    check(
+        "DFSPH 3-D, particle walls",
+        3,
+        &with(COLUMN_3D, &["boundary.method=\"particles\""]),
+        0.06,
+        0.1,
+    );
+}
+
+#[test]
 fn iisph_column_3d_with_particle_walls_is_hydrostatic() {
     check(
         "IISPH 3-D, particle walls",
@@ -310,12 +316,36 @@ fn iisph_column_3d_with_particle_walls_is_hydrostatic() {
 }
 
 #[test]
-#[ignore = "known defect: WCSPH does not settle the 3-D column (1.4 J at 0.5 s, gradient 2.1 rho0 g)"]
+#[ignore = "known defect: 3-D SDF walls, probe L2 1.7 % but rms speed 15 cm/s at 0.5 s"]
+fn iisph_column_3d_with_sdf_walls_is_hydrostatic() {
+    check(
+        "IISPH 3-D, SDF walls",
+        3,
+        &with(COLUMN_3D, &["boundary.method=\"sdf\"", "solver.kind=\"iisph\""]),
+        0.06,
+        0.1,
+    );
+}
+
+#[test]
+#[ignore = "known defect: WCSPH does not settle the 3-D column (0.12 J at 0.5 s, probe L2 20 %)"]
 fn wcsph_column_3d_with_particle_walls_is_hydrostatic() {
     check(
         "WCSPH 3-D, particle walls",
         3,
         &with(COLUMN_3D, &["boundary.method=\"particles\"", "solver.kind=\"wcsph\""]),
+        0.06,
+        0.1,
+    );
+}
+
+#[test]
+#[ignore = "known defect: WCSPH with 3-D SDF walls sloshes (0.46 J at 0.5 s, probe L2 70 %)"]
+fn wcsph_column_3d_with_sdf_walls_is_hydrostatic() {
+    check(
+        "WCSPH 3-D, SDF walls",
+        3,
+        &with(COLUMN_3D, &["boundary.method=\"sdf\"", "solver.kind=\"wcsph\""]),
         0.06,
         0.1,
     );

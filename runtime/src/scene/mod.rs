@@ -307,6 +307,9 @@ pub struct TimeSpec {
     /// The first step; 0 = dt_max / 10.
     #[serde(default)]
     pub dt_initial: f64,
+    /// Seconds over which gravity is ramped in from 0 (0: at full strength from the start).
+    #[serde(default)]
+    pub gravity_ramp: f64,
 }
 
 impl TimeSpec {
@@ -322,6 +325,18 @@ impl TimeSpec {
     fn default_dt_max() -> f64 {
         Self::DEFAULT_DT_MAX
     }
+    /// The fraction of gravity acting at time `t`: the damping factor of Adami, Hu & Adams
+    /// (2012, Sec. 6), 0.5 (sin(pi (t / T - 1/2)) + 1) for t < T = `gravity_ramp`, then 1.
+    /// Starting a column at rest without the ramp sets off pressure waves that take long to
+    /// decay.
+    pub fn gravity_fraction(&self, t: f64) -> f64 {
+        if t >= self.gravity_ramp {
+            1.0
+        } else {
+            0.5 * ((std::f64::consts::PI * (t / self.gravity_ramp - 0.5)).sin() + 1.0)
+        }
+    }
+
     /// The first step: `dt_initial`, or dt_max / 10 where it is 0.
     pub fn first_dt(&self) -> f64 {
         if self.dt_initial > 0.0 {

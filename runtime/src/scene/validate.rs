@@ -175,6 +175,7 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
             format!("exceeds `time.dt_max` = {} (0 chooses dt_max / 10)", num(t.dt_max)),
         ));
     }
+    c.non_negative("time.gravity_ramp", t.gravity_ramp)?;
 
     c.positive("output.frame_rate", scene.output.frame_rate)?;
 

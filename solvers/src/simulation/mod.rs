@@ -352,7 +352,12 @@ impl Simulation {
         // Non-pressure accelerations: gravity, then the enabled viscosity.
         let b = self.backend.as_mut();
         KernelLaunch::new(&gravity, &self.fluid)
-            .vec("g", self.scene.gravity)
+            .vec(
+                "g",
+                self.scene
+                    .gravity
+                    .map(|c| c * self.scene.time.gravity_fraction(self.time)),
+            )
             .run(b)?;
         let v_max = KernelLaunch::new(&max_speed, &self.fluid)
             .run(b)?
