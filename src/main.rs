@@ -53,6 +53,18 @@ enum Command {
     },
     /// List every kernel with its data flow (fields read at i, at neighbours, written).
     Kernels,
+    /// Numerical stability per solver and wall kind: CFL sweep, a long run, an impact, bad
+    /// initial states, f32 against f64 (stress.csv, stress.md and plots in --out).
+    Stress {
+        /// One coarse, short variant of every case.
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, default_value = "out/stress")]
+        out: PathBuf,
+        /// The folder of the stress scenes.
+        #[arg(long, default_value = "scenes/stress")]
+        scenes: PathBuf,
+    },
     /// Write every kernel's WGSL (2-D and 3-D) and its SPIR-V, MSL, HLSL and GLSL translations.
     Shaders {
         /// Output folder (created if missing).
@@ -96,6 +108,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Some(Command::Shaders { out }) => write_shaders(&out),
+        Some(Command::Stress { quick, out, scenes }) => stress(quick, out, scenes),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -104,6 +117,18 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn stress(quick: bool, out: PathBuf, scenes: PathBuf) -> Result<(), String> {
+    let options = adasph::stress::StressOptions { quick, out, scenes };
+    let report = adasph::stress::run(&options, &mut std::io::stdout()).map_err(|e| e.to_string())?;
+    let unstable = report.findings.iter().filter(|f| !f.stable).count();
+    println!(
+        "{} findings, {unstable} unstable; table in {}",
+        report.findings.len(),
+        options.out.join("stress.md").display()
+    );
+    Ok(())
 }
 
 fn info(scene: &std::path::Path, backend: BackendSelector, set: &[String]) -> Result<(), String> {

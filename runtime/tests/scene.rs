@@ -645,6 +645,30 @@ fn error_dt_min_above_dt_max() {
 }
 
 #[test]
+fn error_jitter_range() {
+    assert_error(&["fluid[0].jitter=0.5"], "fluid[0].jitter", "0.5");
+    assert_error(&["fluid[0].jitter=-0.1"], "fluid[0].jitter", "-0.1");
+}
+
+#[test]
+fn jitter_moves_each_particle_within_its_bound_reproducibly() {
+    // Inset, so that no particle comes within half a spacing of the walls; 576 particles.
+    let sets = ["particle_spacing=0.02", "fluid[0].sampling=\"inset\""];
+    let lattice = parse_value(&base(), &sets).unwrap();
+    let jittered = parse_value(&base(), &[&sets[..], &["fluid[0].jitter=0.25"]].concat()).unwrap();
+    let (a, b) = (lattice.fluid_positions(), jittered.fluid_positions());
+    assert_eq!(a.len(), b.len());
+    let s = lattice.particle_spacing;
+    let largest = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    assert!(largest <= 0.25 * s && largest > 0.2 * s, "largest shift {largest}");
+    // Uniform in [-j, j] s: the mean absolute shift is j s / 2.
+    let mean = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).sum::<f64>() / a.len() as f64;
+    assert!((mean / (0.125 * s) - 1.0).abs() < 0.1, "mean shift {}", mean / s);
+    let again = parse_value(&base(), &[&sets[..], &["fluid[0].jitter=0.25"]].concat()).unwrap();
+    assert_eq!(b, again.fluid_positions());
+}
+
+#[test]
 fn error_negative_gravity_ramp() {
     assert_error(&["time.gravity_ramp=-1"], "time.gravity_ramp", "-1");
 }

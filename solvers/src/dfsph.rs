@@ -62,7 +62,7 @@ pub fn dfsph_density_pressure(
 /// Divergence step: the density change rate D rho_i / Dt (only compression, eq. 8),
 /// dp_i = max(D rho / Dt, 0) rho_i^2 alpha_i / dt, applied like the density step's, and
 /// `deviation` = dt max(D rho / Dt, 0) / rho0. A particle with fewer than `min_neighbors`
-/// fluid neighbours (itself excluded) is left alone, as in SPlisHSPlasH: its rate measures
+/// fluid neighbours closer than 0.999 h_ij (itself excluded) is left alone, as in SPlisHSPlasH: its rate measures
 /// the missing neighbourhood, not a compression, and correcting it launches spray particles.
 #[kernel]
 pub fn dfsph_divergence_pressure(
@@ -82,8 +82,15 @@ pub fn dfsph_divergence_pressure(
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
     for j in neighbors() {
-        rate += m[j] * dot(v[i] - v[j], grad_w(x[i] - x[j], 0.5 * (h[i] + h[j])));
-        count += 1u32;
+        let r = x[i] - x[j];
+        let hij = 0.5 * (h[i] + h[j]);
+        rate += m[j] * dot(v[i] - v[j], grad_w(r, hij));
+        // Only neighbours well inside the support count: a lattice with h = 2 dx has many
+        // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
+        // decides, so counting them would flip this threshold between backends.
+        if dot(r, r) < 0.998 * hij * hij {
+            count += 1u32;
+        }
     }
     let e = select(count > min_neighbors, max(rate, 0.0), 0.0);
     deviation[i] = dt * e / rho0;

@@ -1,13 +1,13 @@
 //! The CPU and the GPU backend run the small 2-D dam break (scenes/dam_break_2d.json, DFSPH,
 //! particle walls) alike: after 20 steps every particle is where the other backend has one,
-//! within 1e-3 of the spacing (the issue asks 1e-4: the mismatch is 2.6e-6 dx after one
-//! step, 5.6e-5 dx after 5 and 9.7e-4 dx after 10, when the column's foot hits the floor and
-//! the pressure solve amplifies f32 rounding; it then stays at that level); after 500 steps the statistics (mean density error, kinetic
-//! energy, surge front) agree within 2 %. Particles are matched by position (the backends
-//! may sort particles of one cell differently), by brute force. Both solves make a fixed
-//! 4 iterations, so that both backends do the same arithmetic: with a tolerance, f32
-//! rounding can flip a stop decision, and the runs then differ by one iteration's correction
-//! (1.4e-2 dx after 20 steps).
+//! within 1e-4 of the spacing (on lavapipe: 2.6e-6 dx after one step, 8.2e-6 dx after 20;
+//! when the divergence solve still counted the pairs at exactly h, rounding flipped its
+//! neighbour threshold and the mismatch reached 7.6e-4 dx); after 500 steps the statistics
+//! (mean density error, kinetic energy, surge front) agree within 2 %. Particles are matched
+//! by position (the backends may sort particles of one cell differently), by brute force.
+//! Both solves make a fixed 4 iterations, so that both backends do the same arithmetic: with
+//! a tolerance, f32 rounding can flip a stop decision, and the runs then differ by one
+//! iteration's correction.
 
 use adasph_runtime::BackendSelector;
 use adasph_runtime::scene::Scene;
@@ -75,7 +75,7 @@ fn twenty_steps_give_the_same_positions_on_cpu_and_gpu() {
     let mismatch =
         largest_mismatch(&cpu.positions, &gpu.positions).max(largest_mismatch(&gpu.positions, &cpu.positions));
     eprintln!("20 steps: largest CPU/GPU position mismatch {:.3e} dx", mismatch / dx);
-    assert!(mismatch < 1e-3 * dx, "positions differ by {} dx", mismatch / dx);
+    assert!(mismatch < 1e-4 * dx, "positions differ by {} dx", mismatch / dx);
     // The run moved: a comparison of two resting states would prove nothing.
     let start = scene().fluid_positions();
     let moved = cpu

@@ -84,6 +84,10 @@ pub struct FluidBlock {
     pub velocity: [f64; 3],
     /// How the block is sampled (default [`Sampling::Centered`]).
     pub sampling: Sampling,
+    /// Each particle moved by up to this fraction of the spacing along every axis (uniform,
+    /// reproducible: a hash of the block and particle index), for disordered initial states;
+    /// 0 (default) keeps the lattice.
+    pub jitter: f64,
 }
 
 /// The lattice of a fluid block, per axis of length `L` at spacing `s`.
@@ -510,14 +514,33 @@ impl Scene {
         let lat = self.block_lattice(block);
         let at = |axis: usize, k: u64| block.min[axis] + (k as f64 + lat[axis].1) * s;
         let nz = if self.dims() == 2 { 1 } else { lat[2].0 };
+        let block_seed = self.fluid.iter().position(|b| std::ptr::eq(b, block)).unwrap_or(0) as u64;
+        let mut particle = 0u64;
         for kz in 0..nz {
             let z = if self.dims() == 2 { 0.0 } else { at(2, kz) };
             for ky in 0..lat[1].0 {
                 let y = at(1, ky);
                 for kx in 0..lat[0].0 {
-                    f([at(0, kx), y, z]);
+                    let mut p = [at(0, kx), y, z];
+                    if block.jitter > 0.0 {
+                        for (axis, c) in p.iter_mut().enumerate().take(self.dims()) {
+                            let key = (block_seed << 48) ^ (particle << 2) ^ axis as u64;
+                            *c += block.jitter * s * (2.0 * unit_hash(key) - 1.0);
+                        }
+                    }
+                    particle += 1;
+                    f(p);
                 }
             }
         }
     }
+}
+
+/// A reproducible number in [0, 1) from `key` (the splitmix64 finaliser).
+fn unit_hash(key: u64) -> f64 {
+    let mut z = key.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }

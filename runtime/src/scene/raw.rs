@@ -69,6 +69,8 @@ struct RawBlock {
     velocity: Option<Vec<f64>>,
     #[serde(default)]
     sampling: Sampling,
+    #[serde(default)]
+    jitter: f64,
 }
 
 #[derive(Default, Deserialize)]
@@ -361,6 +363,7 @@ fn convert(raw: RawScene, file: &str, base_dir: &Path) -> Result<Scene, SceneErr
                 None => [0.0; 3],
             },
             sampling: b.sampling,
+            jitter: b.jitter,
         });
     }
     let mut shapes = Vec::with_capacity(raw.boundary.shapes.len());

@@ -240,6 +240,14 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
         let (kmin, kmax) = (format!("fluid[{i}].min"), format!("fluid[{i}].max"));
         c.ordered(&kmin, &kmax, &b.min, &b.max)?;
         c.finite_vec(&format!("fluid[{i}].velocity"), &b.velocity)?;
+        c.finite(&format!("fluid[{i}].jitter"), b.jitter)?;
+        if !(0.0..0.5).contains(&b.jitter) {
+            return Err(c.err(
+                format!("fluid[{i}].jitter"),
+                num(b.jitter),
+                "the jitter is a fraction of the spacing in [0, 0.5)",
+            ));
+        }
         let dom = &scene.domain;
         for k in 0..d {
             let axis = ["x", "y", "z"][k];

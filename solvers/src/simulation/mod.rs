@@ -316,6 +316,12 @@ impl Simulation {
         Ok(self.fluid.download(self.backend.as_mut(), field)?)
     }
 
+    /// Replace a fluid field (in the current order, as [`Self::download`] gives it): for
+    /// tests and stress runs that start from a state no scene describes.
+    pub fn upload(&mut self, field: &str, data: &HostData) -> Result<(), SimulationError> {
+        Ok(self.fluid.upload(self.backend.as_mut(), field, data)?)
+    }
+
     fn reduce_real(&mut self, kernel: &'static KernelMeta, rho0: Option<f64>) -> Result<f64, SimulationError> {
         let mut l = KernelLaunch::new(kernel, &self.fluid);
         if let Some(r) = rho0 {
