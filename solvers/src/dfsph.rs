@@ -134,10 +134,19 @@ pub fn pressure_velocity_update(
 }
 
 /// A warm start re-applies the last step's increments (Bender & Koschier 2017, sec. 4.4):
-/// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero.
+/// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero. As in
+/// SPlisHSPlasH it applies only where the current velocities compress (`deviation` > 0, from
+/// the solve's own measure): re-applying an impact's push to particles that already move
+/// apart throws them further and adds kinetic energy (13 % for a block thrown at a wall).
 #[kernel]
-pub fn warm_start_pressure(scale: Param<Real>, p_step: InOut<Real>, dp: Out<Real>, p: Out<Real>) {
-    dp[i] = scale * p_step[i];
+pub fn warm_start_pressure(
+    scale: Param<Real>,
+    deviation: Field<Real>,
+    p_step: InOut<Real>,
+    dp: Out<Real>,
+    p: Out<Real>,
+) {
+    dp[i] = select(deviation[i] > 0.0, scale * p_step[i], 0.0);
     p[i] = dp[i];
     p_step[i] = 0.0;
 }

@@ -182,10 +182,18 @@ impl Simulation {
         let height = (scene.domain.max[1] - scene.domain.min[1]).abs();
         let g = scene.gravity.iter().map(|c| c * c).sum::<f64>().sqrt();
         let v_free_fall = (2.0 * g * height).sqrt();
+        // The largest speed the scene starts with: without gravity it alone sets the flow's
+        // speed scale.
+        let v0 = scene
+            .fluid
+            .iter()
+            .map(|b| b.velocity.iter().map(|c| c * c).sum::<f64>().sqrt())
+            .fold(0.0f64, f64::max);
+        // Monaghan's rule, c = 10 times the largest expected speed: density errors ~1 %.
         let speed_of_sound = if s.speed_of_sound > 0.0 {
             s.speed_of_sound
         } else {
-            10.0 * v_free_fall.max(1e-3)
+            10.0 * v_free_fall.max(v0).max(1e-3)
         };
         let solver: Box<dyn PressureSolver> = match s.kind {
             SolverKind::Dfsph => Box::new(Dfsph::from_spec(s)),
@@ -233,7 +241,6 @@ impl Simulation {
         let mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
         fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
         fluid.upload(b, "h", &HostData::Real(vec![h; n]))?;
-        let v0 = v.iter().fold(0.0f64, |m, c| m.max(c.abs()));
         let margin = 4.0 * h;
         let lo = std::array::from_fn(|k| scene.domain.min[k] - margin);
         let hi = std::array::from_fn(|k| scene.domain.max[k] + margin);

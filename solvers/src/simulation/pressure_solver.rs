@@ -148,14 +148,7 @@ impl Dfsph {
         let n = ctx.fluid.len().max(1) as f64;
         let mut report = SolveReport::default();
         loop {
-            let mut launch = KernelLaunch::new(solve.kernel, ctx.fluid)
-                .real("rho0", ctx.rest_density)
-                .real("dt", ctx.dt)
-                .neighbors(None, ctx.neighbors);
-            if let Some(min_neighbors) = solve.min_neighbors {
-                launch = launch.u32("min_neighbors", min_neighbors);
-            }
-            launch.run(&mut *ctx.backend)?;
+            Self::measure(ctx, solve)?;
             let sum = KernelLaunch::new(&deviation_sum, ctx.fluid).run(&mut *ctx.backend)?;
             report.error_percent = 100.0 * sum.as_real().unwrap_or(f64::NAN) / n;
             let converged =
@@ -170,6 +163,20 @@ impl Dfsph {
         Ok(report)
     }
 
+    /// `solve.kernel`: each particle's deviation under the current velocities and the
+    /// increment that would remove it.
+    fn measure(ctx: &mut StepContext<'_>, solve: &Solve) -> Result<(), RuntimeError> {
+        let mut launch = KernelLaunch::new(solve.kernel, ctx.fluid)
+            .real("rho0", ctx.rest_density)
+            .real("dt", ctx.dt)
+            .neighbors(None, ctx.neighbors);
+        if let Some(min_neighbors) = solve.min_neighbors {
+            launch = launch.u32("min_neighbors", min_neighbors);
+        }
+        launch.run(&mut *ctx.backend)?;
+        Ok(())
+    }
+
     /// The buffers of a pressure and its increments.
     fn pressure_buffers(ctx: &StepContext<'_>, total: &str, step: &str) -> Result<(BufferId, BufferId), RuntimeError> {
         let buffer = |name: &str| {
@@ -182,15 +189,18 @@ impl Dfsph {
     }
 
     /// Start the pressure `total` and the increments `step` of a solve: from the last step's
-    /// increments times `scale` (applied to the velocities), or from zero.
+    /// increments times `scale` (applied to the velocities) where the current velocities
+    /// compress, or from zero.
     fn start_from(
         &self,
         ctx: &mut StepContext<'_>,
+        solve: &Solve,
         (total, step): (BufferId, BufferId),
         scale: f64,
         converged: bool,
     ) -> Result<(), RuntimeError> {
         if self.warm_start && converged && ctx.dt_previous > 0.0 {
+            Self::measure(ctx, solve)?;
             KernelLaunch::new(&warm_start_pressure, ctx.fluid)
                 .buffer("p", total)
                 .buffer("p_step", step)
@@ -291,8 +301,6 @@ impl PressureSolver for Dfsph {
         // As SPlisHSPlasH: half of the last divergence correction, as the same velocity change
         // (dp dt kept), since it is a velocity correction, not a physical pressure.
         let scale = 0.5 * ratio(self.divergence_dt, ctx.dt);
-        let buffers = Self::pressure_buffers(ctx, "pv", "pv_step")?;
-        self.start_from(ctx, buffers, scale, self.divergence_converged)?;
         let solve = Solve {
             kernel: &dfsph_divergence_pressure,
             accumulate: &accumulate_divergence_pressure,
@@ -301,6 +309,8 @@ impl PressureSolver for Dfsph {
             // SPlisHSPlasH's particle-deficiency limits: 20 neighbours in 3-D, 7 in 2-D.
             min_neighbors: Some(if ctx.backend.dim() == 2 { 7 } else { 20 }),
         };
+        let buffers = Self::pressure_buffers(ctx, "pv", "pv_step")?;
+        self.start_from(ctx, &solve, buffers, scale, self.divergence_converged)?;
         let report = self.iterate(ctx, &solve);
         self.divergence_dt = ctx.dt;
         ctx.dt = dt;
@@ -317,8 +327,6 @@ impl PressureSolver for Dfsph {
         // the pressure itself kept instead, a growing CFL step re-applies more than was needed
         // and the scheme gains energy at CFL factor 1.
         let scale = ratio(self.density_dt, ctx.dt).powi(2);
-        let buffers = Self::pressure_buffers(ctx, "p", "p_step")?;
-        self.start_from(ctx, buffers, scale, self.density_converged)?;
         let solve = Solve {
             kernel: &dfsph_density_pressure,
             accumulate: &accumulate_pressure,
@@ -326,6 +334,8 @@ impl PressureSolver for Dfsph {
             min_iterations: self.min_iterations,
             min_neighbors: None,
         };
+        let buffers = Self::pressure_buffers(ctx, "p", "p_step")?;
+        self.start_from(ctx, &solve, buffers, scale, self.density_converged)?;
         let report = self.iterate(ctx, &solve)?;
         self.density_dt = ctx.dt;
         self.density_converged = report.error_percent <= self.density_tolerance_percent;
