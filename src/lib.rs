@@ -8,6 +8,8 @@ pub use adasph_macros::{func, kernel};
 pub use adasph_runtime as runtime;
 pub use adasph_solvers as solvers;
 
+pub mod validate;
+
 /// What a scheme author needs: the DSL attributes and the runtime types to launch kernels.
 pub mod prelude {
     pub use adasph_backends::{create_backend, test_backend};

@@ -51,6 +51,24 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run the validation cases against the reference data: one line per case, resolution and
+    /// measure; CSV series and a PNG per case in --out. Exits non-zero if a case misses its target.
+    Validate {
+        /// One coarse resolution per case instead of three.
+        #[arg(long)]
+        quick: bool,
+        /// Output folder for the CSV series, summary.csv and the plots.
+        #[arg(long, default_value = "out/validation")]
+        out: PathBuf,
+        /// The reference data folder (default: $ADASPH_REFS, else <repository>/../shared/refs).
+        #[arg(long)]
+        refs: Option<PathBuf>,
+        /// cpu, cpu-f64 or gpu.
+        #[arg(long, default_value = "cpu-f64")]
+        backend: BackendSelector,
+        /// Cases to run (default: all).
+        cases: Vec<String>,
+    },
     /// List every kernel with its data flow (fields read at i, at neighbours, written).
     Kernels,
     /// Write every kernel's WGSL (2-D and 3-D) and its SPIR-V, MSL, HLSL and GLSL translations.
@@ -91,6 +109,19 @@ fn main() -> ExitCode {
             profile,
         }),
         Some(Command::Info { scene, backend, set }) => info(&scene, backend, &set),
+        Some(Command::Validate {
+            quick,
+            out,
+            refs,
+            backend,
+            cases,
+        }) => validate(adasph::validate::Options {
+            quick,
+            out,
+            refs,
+            backend,
+            cases,
+        }),
         Some(Command::Kernels) => {
             print_kernels();
             Ok(())
@@ -103,6 +134,16 @@ fn main() -> ExitCode {
             eprintln!("adasph: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+fn validate(options: adasph::validate::Options) -> Result<(), String> {
+    let summary = adasph::validate::run(&options, &mut std::io::stdout()).map_err(|e| e.to_string())?;
+    if summary.passes() {
+        Ok(())
+    } else {
+        let missed: Vec<&str> = summary.cases.iter().filter(|c| !c.passes).map(|c| c.name).collect();
+        Err(format!("validation: {} missed its target", missed.join(", ")))
     }
 }
 

@@ -1,0 +1,157 @@
+//! The fluid particles downloaded from a simulation, and what the cases measure on them: a
+//! Shepard-interpolated pressure gauge and the count of close neighbours (to tell the body
+//! of the fluid from isolated spray).
+
+use adasph_runtime::sph_kernel::w_of;
+use adasph_runtime::{SVec, SphKernelKind};
+use adasph_solvers::simulation::{Simulation, SimulationError};
+use std::collections::HashMap;
+
+pub struct Snapshot {
+    pub dim: usize,
+    /// `dim` coordinates per particle.
+    pub x: Vec<f64>,
+    /// The physical pressure ([`Simulation::pressure`]).
+    pub p: Vec<f64>,
+    /// The volume m / rho.
+    pub volume: Vec<f64>,
+}
+
+fn real(sim: &mut Simulation, name: &str) -> Result<Vec<f64>, SimulationError> {
+    let d = sim.download(name)?;
+    Ok(match d {
+        adasph_runtime::HostData::Real(v) | adasph_runtime::HostData::Vec(v) => v,
+        _ => Vec::new(),
+    })
+}
+
+impl Snapshot {
+    /// Positions only (no pressure download).
+    pub fn positions(sim: &mut Simulation) -> Result<Snapshot, SimulationError> {
+        Ok(Snapshot {
+            dim: sim.scene().dimension as usize,
+            x: real(sim, "x")?,
+            p: Vec::new(),
+            volume: Vec::new(),
+        })
+    }
+
+    pub fn with_pressure(sim: &mut Simulation) -> Result<Snapshot, SimulationError> {
+        let m = real(sim, "m")?;
+        let rho = real(sim, "rho")?;
+        Ok(Snapshot {
+            dim: sim.scene().dimension as usize,
+            x: real(sim, "x")?,
+            p: sim.pressure()?,
+            volume: m.iter().zip(&rho).map(|(m, r)| m / r).collect(),
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len() / self.dim
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    pub fn position(&self, k: usize) -> &[f64] {
+        &self.x[k * self.dim..(k + 1) * self.dim]
+    }
+
+    /// The Shepard interpolation sum_j V_j p_j W / sum_j V_j W at `probe` (an SPH pressure
+    /// gauge; normalised, so a probe on a wall averages the fluid beside it); 0 where no
+    /// particle is within the support `h`.
+    pub fn shepard_pressure(&self, kind: SphKernelKind, h: f64, probe: [f64; 3]) -> f64 {
+        let (mut num, mut den) = (0.0, 0.0);
+        for k in 0..self.len() {
+            let x = self.position(k);
+            let w = if self.dim == 2 {
+                w_of::<f64, 2>(kind, SVec([probe[0] - x[0], probe[1] - x[1]]), h)
+            } else {
+                w_of::<f64, 3>(kind, SVec([probe[0] - x[0], probe[1] - x[1], probe[2] - x[2]]), h)
+            };
+            if w > 0.0 {
+                num += self.volume[k] * w * self.p[k];
+                den += self.volume[k] * w;
+            }
+        }
+        if den > 0.0 { num / den } else { 0.0 }
+    }
+
+    /// For every particle, the number of other particles closer than `radius`.
+    pub fn neighbour_counts(&self, radius: f64) -> Vec<u32> {
+        let d = self.dim;
+        let cell =
+            |x: &[f64]| -> [i64; 3] { std::array::from_fn(|c| if c < d { (x[c] / radius).floor() as i64 } else { 0 }) };
+        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        for k in 0..self.len() {
+            grid.entry(cell(self.position(k))).or_default().push(k);
+        }
+        let r2 = radius * radius;
+        let reach: i64 = 1;
+        (0..self.len())
+            .map(|k| {
+                let xi = self.position(k);
+                let c = cell(xi);
+                let mut n = 0;
+                let zr = if d == 3 { reach } else { 0 };
+                for dz in -zr..=zr {
+                    for dy in -reach..=reach {
+                        for dx in -reach..=reach {
+                            let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                                continue;
+                            };
+                            for &j in list {
+                                let xj = self.position(j);
+                                let dist2: f64 = (0..d).map(|a| (xi[a] - xj[a]).powi(2)).sum();
+                                if j != k && dist2 < r2 {
+                                    n += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+                n
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice(n: usize, dx: f64) -> Snapshot {
+        let mut x = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                x.extend([(i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx]);
+            }
+        }
+        let len = n * n;
+        Snapshot {
+            dim: 2,
+            p: (0..len).map(|k| x[2 * k + 1] * 10.0).collect(),
+            volume: vec![dx * dx; len],
+            x,
+        }
+    }
+
+    #[test]
+    fn shepard_reproduces_a_linear_field_inside() {
+        let s = lattice(20, 0.01);
+        let p = s.shepard_pressure(SphKernelKind::WendlandC4, 0.03, [0.1, 0.1, 0.0]);
+        assert!((p - 1.0).abs() < 1e-9, "{p}");
+    }
+
+    #[test]
+    fn an_isolated_particle_has_no_neighbours() {
+        let mut s = lattice(4, 0.01);
+        s.x.extend([1.0, 1.0]);
+        let counts = s.neighbour_counts(0.015);
+        assert_eq!(counts[s.len() - 1], 0);
+        // An inner lattice particle: 4 at dx and 4 at sqrt(2) dx < 1.5 dx.
+        assert_eq!(counts[5], 8);
+    }
+}

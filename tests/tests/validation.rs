@@ -1,0 +1,142 @@
+//! `adasph validate`: the reference loader on the real refs folder (../shared/refs), a
+//! missing refs folder, and `--quick` run through the library: every case and measure
+//! reported once, the values against the references, the series and plots written.
+
+use adasph::validate::{self, CASES, Options, RefTable, Refs};
+use adasph_runtime::BackendSelector;
+
+fn refs() -> Refs {
+    Refs::locate(None).expect("the refs folder beside the repository (../shared/refs)")
+}
+
+#[test]
+fn reference_tables_load_with_their_values() {
+    let refs = refs();
+    let mm = refs.case("dam_break_2d_martin_moyce_1952").unwrap();
+    assert!(mm.title().contains("Martin & Moyce"), "{}", mm.title());
+    let front = mm
+        .table("surge_front_n2_a2.25in_table.csv")
+        .unwrap()
+        .points("T", "Z")
+        .unwrap();
+    assert_eq!(front.len(), 15);
+    assert_eq!(front[0], (0.41, 1.11));
+    assert_eq!(front[14], (3.33, 4.11));
+    let height = mm.table("residual_column_height_n2_a2.25in_table.csv").unwrap();
+    assert_eq!(height.column("H").unwrap().len(), 17);
+    let b = refs.case("dam_break_2d_buchner_2002_pressure").unwrap();
+    let pysph = b.table("pressure_probe_digitized_pysph.csv").unwrap();
+    assert_eq!(pysph.rows.len(), 86);
+    assert!(pysph.comments.iter().any(|c| c.contains("5.366H")));
+    assert_eq!(b.table("pressure_probe_digitized_jaxsph.csv").unwrap().rows.len(), 95);
+    let h = refs
+        .case("hydrostatic_column")
+        .unwrap()
+        .table("parameters.csv")
+        .unwrap();
+    assert_eq!(h.lookup("name", "bottom_pressure_exact", "value").unwrap(), 900.0);
+    assert!(RefTable::load(&mm.dir.join("no_such.csv")).is_err());
+}
+
+#[test]
+fn a_missing_refs_folder_is_one_line() {
+    let e = Refs::locate(Some(std::path::Path::new("/nonexistent/refs"))).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("reference data not found") && text.contains("--refs"),
+        "{text}"
+    );
+    assert!(!text.contains('\n'), "{text}");
+    assert!(
+        validate::case("no_such_case")
+            .unwrap_err()
+            .to_string()
+            .contains("hydrostatic_2d")
+    );
+}
+
+/// One parsed report line: case, resolution, measure, error, target, verdict.
+struct Line {
+    case: String,
+    resolution: String,
+    measure: String,
+    error: f64,
+    target: f64,
+    pass: bool,
+}
+
+/// Reads `1.234 %` or `0.1234` at the start of `s` as a number (percent as a fraction).
+fn value(s: &str) -> f64 {
+    let mut words = s.split_whitespace();
+    let v: f64 = words.next().unwrap().parse().unwrap_or(f64::NAN);
+    if words.next() == Some("%") { v / 100.0 } else { v }
+}
+
+fn parse(line: &str) -> Option<Line> {
+    let (head, rest) = line.split_once(" error ")?;
+    let mut words = head.split_whitespace();
+    let case = words.next()?.to_string();
+    let resolution = words.next()?.to_string();
+    let measure = words.collect::<Vec<_>>().join(" ");
+    let (error, rest) = rest.split_once("target <=")?;
+    let pass = rest.contains(" PASS ");
+    assert!(pass || rest.contains(" FAIL "), "{line}");
+    Some(Line {
+        case,
+        resolution,
+        measure,
+        error: value(error),
+        target: value(rest),
+        pass,
+    })
+}
+
+#[test]
+fn quick_validation_reports_every_case_against_the_references() {
+    let out = std::env::temp_dir().join(format!("adasph-validate-quick-{}", std::process::id()));
+    let options = Options {
+        quick: true,
+        out: out.clone(),
+        refs: None,
+        backend: BackendSelector::CpuF64,
+        cases: Vec::new(),
+    };
+    let mut text = Vec::new();
+    let summary = validate::run(&options, &mut text).unwrap();
+    let text = String::from_utf8(text).unwrap();
+    eprintln!("{text}");
+    let lines: Vec<Line> = text.lines().filter_map(parse).collect();
+    // Completeness: every case once, at its coarsest resolution, with every measure.
+    for case in CASES {
+        let resolution = format!("{}/dx={}", case.length_name, case.resolutions[0]);
+        let mine: Vec<&Line> = lines.iter().filter(|l| l.case == case.name).collect();
+        assert!(!mine.is_empty(), "no line for {}", case.name);
+        assert!(mine.iter().all(|l| l.resolution == resolution), "{}", case.name);
+        let s = summary.cases.iter().find(|c| c.name == case.name).unwrap();
+        assert_eq!(s.rows.len(), mine.len());
+        for (l, r) in mine.iter().zip(&s.rows) {
+            assert_eq!(l.measure, r.measure.name);
+            assert!(l.error.is_finite(), "{} {}: {}", l.case, l.measure, l.error);
+            assert_eq!(l.pass, r.measure.passes());
+            assert!((l.target - r.measure.target).abs() <= 1e-9 * r.measure.target);
+        }
+        for file in [format!("{}.csv", case.name), format!("{}.png", case.name)] {
+            let len = std::fs::metadata(out.join(&file)).map(|m| m.len()).unwrap_or(0);
+            assert!(len > 1000, "{file}: {len} bytes");
+        }
+    }
+    assert!(text.lines().last().unwrap().starts_with("adasph validate: "));
+    let get = |case: &str, measure: &str| {
+        lines
+            .iter()
+            .find(|l| l.case == case && l.measure == measure)
+            .unwrap_or_else(|| panic!("{case} {measure}"))
+    };
+    // The values at the coarsest resolutions (docs/validation.md has the full table).
+    let h2 = get("hydrostatic_2d", "pressure L2");
+    assert!(h2.pass, "hydrostatic 2-D at H/dx=10: {}", h2.error);
+    assert!(get("hydrostatic_3d", "pressure L2").error < 0.03);
+    assert!(get("dam_break_martin_moyce", "front Z mean abs").error < 0.3);
+    assert!(get("dam_break_martin_moyce", "height H mean abs").error < 0.06);
+    std::fs::remove_dir_all(&out).ok();
+}
