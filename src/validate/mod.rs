@@ -48,17 +48,23 @@ pub enum ValidateError {
     #[error("unknown validation case `{name}`; cases: {known}")]
     UnknownCase { name: String, known: String },
     #[error(transparent)]
-    Scene(#[from] SceneError),
+    Scene(Box<SceneError>),
     #[error("{case} at {resolution}: {source}")]
     Simulation {
         case: &'static str,
         resolution: String,
-        source: SimulationError,
+        source: Box<SimulationError>,
     },
     #[error("{case}: {message}")]
     Case { case: &'static str, message: String },
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
+}
+
+impl From<SceneError> for ValidateError {
+    fn from(e: SceneError) -> Self {
+        ValidateError::Scene(Box::new(e))
+    }
 }
 
 /// How an error is shown and compared.
@@ -136,7 +142,7 @@ impl CaseInput<'_> {
         ValidateError::Simulation {
             case: self.case.name,
             resolution: self.resolution.clone(),
-            source,
+            source: Box::new(source),
         }
     }
     pub fn case_error(&self, message: impl Into<String>) -> ValidateError {

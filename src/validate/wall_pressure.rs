@@ -28,8 +28,9 @@ const TANK_LENGTH: f64 = 5.366;
 const PROBE_HEIGHT: f64 = 0.2;
 /// The compared signal ends here (the plateau after the first peak is plotted up to it).
 const FIRST_PEAK_END: f64 = 4.0;
-/// The impact's onset: the first p* at or above this.
-const ONSET: f64 = 0.1;
+/// The impact's onset: the first p* at or above this (above the PySPH digitisation's scatter
+/// of +-0.16 before the impact).
+const ONSET: f64 = 0.2;
 /// The first peak lies within this after the onset (0.25-0.3 in both digitisations).
 const PEAK_WINDOW: f64 = 0.5;
 /// DFSPH's pressure is the impulse a step needed: near the wall it comes in single-step spikes

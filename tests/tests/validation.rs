@@ -47,12 +47,10 @@ fn a_missing_refs_folder_is_one_line() {
         "{text}"
     );
     assert!(!text.contains('\n'), "{text}");
-    assert!(
-        validate::case("no_such_case")
-            .unwrap_err()
-            .to_string()
-            .contains("hydrostatic_2d")
-    );
+    let Err(e) = validate::case("no_such_case") else {
+        panic!("an unknown case name was accepted");
+    };
+    assert!(e.to_string().contains("hydrostatic_2d"), "{e}");
 }
 
 /// One parsed report line: case, resolution, measure, error, target, verdict.
@@ -138,5 +136,7 @@ fn quick_validation_reports_every_case_against_the_references() {
     assert!(get("hydrostatic_3d", "pressure L2").error < 0.03);
     assert!(get("dam_break_martin_moyce", "front Z mean abs").error < 0.3);
     assert!(get("dam_break_martin_moyce", "height H mean abs").error < 0.06);
+    assert!(get("dam_break_buchner_pressure", "first peak time").pass);
+    assert!(get("dam_break_buchner_pressure", "first peak p*").error < 0.3);
     std::fs::remove_dir_all(&out).ok();
 }
