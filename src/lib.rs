@@ -9,6 +9,7 @@ pub use adasph_runtime as runtime;
 pub use adasph_solvers as solvers;
 
 pub mod stress;
+pub mod validate;
 
 /// What a scheme author needs: the DSL attributes and the runtime types to launch kernels.
 pub mod prelude {
