@@ -102,7 +102,7 @@ fn phases(b: &mut dyn Backend, set: &mut ParticleSet, probe: BufferId, lo: [f64;
         sync(b, probe);
         tc.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        black_box(list.build(b, set, set, &cells).unwrap());
+        black_box(list.build(b, set, &cells).unwrap());
         sync(b, probe);
         tl.push(t.elapsed().as_secs_f64());
     }

@@ -22,10 +22,11 @@ use adasph_runtime::{
     Backend, BackendSelector, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParamKind,
     ParamMeta, ParamValue, ParticleSet, SdfPrimitive, SdfScene, SphKernelKind, kernel,
 };
+use adasph_solvers::boundary::{BoundaryModel, ParticleBoundary};
 use adasph_solvers::density::density;
 use adasph_solvers::neighbors::cell_structure::{EMPTY_BUCKET, hash_cells, mark_runs, write_buckets, write_cells};
 use adasph_solvers::neighbors::grid::{cell_keys, max_support};
-use adasph_solvers::neighbors::neighbor_list::neighbor_pass;
+use adasph_solvers::neighbors::neighbor_list::{compact_neighbors, max_count, neighbor_cells, neighbor_pass};
 use adasph_solvers::neighbors::{CellGrid, NeighborSearch};
 use adasph_tests::{
     NeighborFixture, Outputs, Particles, Rng, Tolerance, all_kernels, cross_backend, download_real, download_u32,
@@ -235,43 +236,38 @@ fn brute_force(p: &Particles) -> Vec<Vec<u32>> {
         .collect()
 }
 
-/// One launch of `neighbor_pass` (the counting pass when `list` is `None`).
+/// One launch of `neighbor_pass`: the candidate pass into rows of `width` when
+/// `offsets_and_list` is `None`, else the list pass.
 #[allow(clippy::too_many_arguments)]
 fn neighbor_pass_launch(
     backend: &mut dyn Backend,
     set: &ParticleSet,
-    grid: &CellGrid,
-    tables: [BufferId; 5],
-    shift: u32,
+    tables: [BufferId; 4],
     cells: usize,
+    width: u32,
     count: BufferId,
+    rows: BufferId,
     offsets_and_list: Option<(BufferId, BufferId)>,
 ) {
-    let dummies = [alloc_u32(backend, 1), alloc_u32(backend, 1)];
-    let (offsets, list) = offsets_and_list.unwrap_or((dummies[0], dummies[1]));
-    let [cell_begin, cell_key, cell_hash_sorted, cell_by_hash, bucket_begin] = tables;
+    let dummy = alloc_u32(backend, 1);
+    let (offsets, list) = offsets_and_list.unwrap_or((dummy, rows));
+    let [run_start, run_rank, cell_begin, around] = tables;
     KernelLaunch::new(&neighbor_pass, set)
         .buffer("target_x", set.buffer("x").unwrap())
         .buffer("target_h", set.buffer("h").unwrap())
+        .buffer("run_start", run_start)
+        .buffer("run_rank", run_rank)
         .buffer("cell_begin", cell_begin)
-        .buffer("cell_key", cell_key)
-        .buffer("cell_hash_sorted", cell_hash_sorted)
-        .buffer("cell_by_hash", cell_by_hash)
-        .buffer("bucket_begin", bucket_begin)
+        .buffer("around", around)
         .buffer("offsets", offsets)
-        .vec("origin", grid.origin)
-        .real("cell_size", grid.cell_size)
-        .vec("grid_max", grid.grid_max)
-        .u32("shift", shift)
         .u32("cells", cells as u32)
+        .u32("width", width)
         .u32("write_list", offsets_and_list.is_some() as u32)
         .buffer("count", count)
         .buffer("list", list)
         .run(backend)
         .unwrap();
-    for b in dummies {
-        backend.free(b);
-    }
+    backend.free(dummy);
 }
 
 cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outputs {
@@ -432,16 +428,84 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     }
     out.ints("write_buckets.bucket_begin", &bucket_begin);
 
-    // neighbor_pass: count, scan, fill.
-    let tables = [cell_begin, cell_key, hash, by_hash, buckets];
+    // neighbor_cells: the occupied cells around every occupied cell.
+    let stride = if dim == 2 { 9 } else { 27 };
+    let around = alloc_u32(backend, stride * cells);
+    KernelLaunch::new(&neighbor_cells, &set)
+        .count(cells)
+        .buffer("x", set.buffer("x").unwrap())
+        .buffer("cell_begin", cell_begin)
+        .buffer("cell_key", cell_key)
+        .buffer("cell_hash_sorted", hash)
+        .buffer("cell_by_hash", by_hash)
+        .buffer("bucket_begin", buckets)
+        .vec("origin", grid.origin)
+        .real("cell_size", grid.cell_size)
+        .vec("grid_max", grid.grid_max)
+        .u32("shift", shift)
+        .u32("cells", cells as u32)
+        .u32("by_cell", 1)
+        .buffer("around", around)
+        .run(backend)
+        .unwrap();
+    let around_v = download_u32(backend, around)[..stride * cells].to_vec();
+    for c in 0..cells {
+        let own = grid.cell_of(sp.pos(begin[c] as usize));
+        for k in 0..stride {
+            let offset = [k % 3, (k / 3) % 3, k / 9].map(|o| o as i64 - 1);
+            let mut at = [0u32; 3];
+            let mut inside = true;
+            for a in 0..dim as usize {
+                let v = own[a] as i64 + offset[a];
+                inside &= v >= 0 && v <= grid.grid_max[a] as i64;
+                at[a] = v.max(0) as u32;
+            }
+            let want = if inside {
+                let key = host_morton(dim, at);
+                ckey.iter().position(|&k| k == key).unwrap_or(cells) as u32
+            } else {
+                cells as u32
+            };
+            assert_eq!(
+                around_v[stride * c + k],
+                want,
+                "{sel}: neighbor_cells, cell {c}, offset {k}"
+            );
+        }
+    }
+    out.ints("neighbor_cells.around", &around_v);
+
+    // neighbor_pass into rows wide enough, scan, compact_neighbors; then the list pass,
+    // which must write the same list; then rows too narrow, which keep the first entries.
+    let tables = [run_start, run_rank, cell_begin, around];
     let count = alloc_u32(backend, n);
-    neighbor_pass_launch(backend, &set, &grid, tables, shift, cells, count, None);
+    let width = 256u32;
+    let rows = alloc_u32(backend, n * width as usize);
+    neighbor_pass_launch(backend, &set, tables, cells, width, count, rows, None);
     let counts = download_u32(backend, count)[..n].to_vec();
-    out.ints("neighbor_pass.count (counting pass)", &counts);
+    out.ints("neighbor_pass.count (candidate pass)", &counts);
+    let most = KernelLaunch::new(&max_count, &set)
+        .buffer("count", count)
+        .run(backend)
+        .unwrap();
+    assert_eq!(most.as_u32(), counts.iter().copied().max(), "{sel}: max_count");
+    assert!(
+        counts.iter().all(|&c| c <= width),
+        "{sel}: rows of {width} suffice here"
+    );
     let offsets = alloc_u32(backend, n + 1);
     let pairs = backend.exclusive_scan(count, offsets, n).unwrap() as usize;
+    let compacted = alloc_u32(backend, pairs);
+    KernelLaunch::new(&compact_neighbors, &set)
+        .buffer("count", count)
+        .buffer("rows", rows)
+        .buffer("offsets", offsets)
+        .u32("width", width)
+        .buffer("list", compacted)
+        .run(backend)
+        .unwrap();
     let list = alloc_u32(backend, pairs);
-    neighbor_pass_launch(backend, &set, &grid, tables, shift, cells, count, Some((offsets, list)));
+    neighbor_pass_launch(backend, &set, tables, cells, 0, count, rows, Some((offsets, list)));
     let offs = download_u32(backend, offsets)[..n + 1].to_vec();
     let lst = download_u32(backend, list)[..pairs].to_vec();
     assert_eq!(
@@ -449,6 +513,28 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         counts[..],
         "{sel}: the two passes count alike"
     );
+    assert_eq!(
+        download_u32(backend, compacted)[..pairs],
+        lst[..],
+        "{sel}: compacted rows and the list pass agree"
+    );
+    let narrow = 4u32;
+    neighbor_pass_launch(backend, &set, tables, cells, narrow, count, rows, None);
+    assert_eq!(
+        download_u32(backend, count)[..n],
+        counts[..],
+        "{sel}: narrow rows count alike"
+    );
+    let rows_v = download_u32(backend, rows);
+    for i in 0..n {
+        let keep = counts[i].min(narrow) as usize;
+        let from = offs[i] as usize;
+        assert_eq!(
+            rows_v[i * narrow as usize..][..keep],
+            lst[from..from + keep],
+            "{sel}: narrow row of {i}"
+        );
+    }
     out.ints("neighbor_pass.offsets", &offs)
         .ints("neighbor_pass.list", &lst);
 
@@ -463,6 +549,109 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
          {:.1} neighbours on average",
         pairs as f64 / n as f64
     );
+    out
+});
+
+cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
+                                                    dim|
+ -> Outputs {
+    // A tank of boundary particles around random fluid particles: the boundary terms summed
+    // straight from the boundary's cells, equal on every backend and to the host's
+    // brute-force sums (the independent kernel functions) over every pair within h_ib.
+    let mut out = Outputs::new();
+    let sel = backend.selector();
+    let tank = SdfPrimitive::Box {
+        center: [0.5; 3],
+        half_extents: [0.5; 3],
+        inverted: true,
+    };
+    // Fluid supports up to the boundary's (the boundary's cells are one support wide).
+    let h_wall = 0.1;
+    let p = random_exact_particles(dim, 1200, 0.0625, h_wall, 81);
+    let n = p.len();
+    for sph in SPH_KINDS {
+        backend.set_sph_kernel(sph);
+        let mut wall = ParticleBoundary::new(
+            backend,
+            &[tank.clone()],
+            &[],
+            dim,
+            [0.0; 3],
+            [1.0; 3],
+            0.05,
+            h_wall,
+            RHO0,
+        )
+        .unwrap();
+        let fluid = make_set(
+            backend,
+            "fluid",
+            &[
+                ("x", HostData::Vec(p.x.clone())),
+                ("h", HostData::Real(p.h.clone())),
+                ("boundary_density", HostData::Real(vec![0.0; n])),
+                ("boundary_gradient", HostData::Vec(vec![0.0; n * dim as usize])),
+            ],
+        );
+        wall.update(backend, &fluid).unwrap();
+        let rho_b = fluid
+            .download(backend, "boundary_density")
+            .unwrap()
+            .as_real()
+            .unwrap()
+            .to_vec();
+        let gradient = fluid
+            .download(backend, "boundary_gradient")
+            .unwrap()
+            .as_real()
+            .unwrap()
+            .to_vec();
+        let bx = wall.set().download(backend, "x").unwrap().as_real().unwrap().to_vec();
+        let bh = wall.set().download(backend, "h").unwrap().as_real().unwrap().to_vec();
+        let psi = wall.set().download(backend, "psi").unwrap().as_real().unwrap().to_vec();
+        let d = dim as usize;
+        let mut near = 0;
+        for i in 0..n {
+            let (mut rho, mut grad, mut scale) = (0.0, vec![0.0; d], 0.0);
+            for b in 0..bh.len() {
+                let r: Vec<f64> = (0..d).map(|a| p.x[i * d + a] - bx[b * d + a]).collect();
+                let len = r.iter().map(|c| c * c).sum::<f64>().sqrt();
+                let hib = 0.5 * (p.h[i] + bh[b]);
+                let w = psi[b] * reference_w(sph, dim, len, hib);
+                let g = psi[b] * reference_grad_w_over_r(sph, dim, len, hib);
+                rho += w;
+                scale += w.abs() + (g * len).abs();
+                for a in 0..d {
+                    grad[a] += g * r[a];
+                }
+            }
+            near += (scale > 0.0) as usize;
+            let tol = Tolerance {
+                rel: 0.0,
+                abs: 1e-4 * scale + 1e-12,
+            };
+            assert!(
+                tol.allows(rho_b[i], rho),
+                "{sel} {sph:?}: boundary density of {i}: {} vs {rho}",
+                rho_b[i]
+            );
+            for a in 0..d {
+                assert!(
+                    tol.allows(gradient[i * d + a], grad[a]),
+                    "{sel} {sph:?}: boundary gradient of {i}, axis {a}: {} vs {}",
+                    gradient[i * d + a],
+                    grad[a]
+                );
+            }
+        }
+        assert!(near > n / 10, "{sel}: only {near} fluid particles near the wall");
+        let (f, g) = sweep_bounds(&rho_b);
+        out.real_with(format!("{sph:?} boundary_density"), &rho_b, f, g);
+        let (f, g) = sweep_bounds(&gradient);
+        out.real_with(format!("{sph:?} boundary_gradient"), &gradient, f, g);
+        fluid.free(backend);
+        wall.release(backend);
+    }
     out
 });
 
@@ -733,7 +922,10 @@ const DEDICATED: &[(&str, &str)] = &[
     ("write_cells", "cell_structure_kernels"),
     ("hash_cells", "cell_structure_kernels"),
     ("write_buckets", "cell_structure_kernels"),
+    ("neighbor_cells", "cell_structure_kernels"),
     ("neighbor_pass", "cell_structure_kernels"),
+    ("compact_neighbors", "cell_structure_kernels"),
+    ("particle_boundary_terms", "particle_boundary_terms_from_cells"),
 ];
 
 /// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or

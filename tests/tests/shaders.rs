@@ -301,10 +301,10 @@ fn reflected_bindings_and_uniform_layout_match_the_runtime() {
 
 #[test]
 fn uniform_layout_of_vec_and_real_params_in_3d() {
-    // neighbor_pass: n: u32, origin: Vec, cell_size: Real, grid_max: Vec, shift, cells,
-    // write_list: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `cell_size` packs into
+    // neighbor_cells: n: u32, origin: Vec, cell_size: Real, grid_max: Vec, shift, cells,
+    // by_cell: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `cell_size` packs into
     // the last 4 bytes of `origin`'s 16 and `grid_max` starts at the next 16.
-    let k = kernel_named("neighbor_pass");
+    let k = kernel_named("neighbor_cells");
     let offsets = |dim| -> Vec<u32> { uniform_layout(k, dim).members.iter().map(|m| m.offset).collect() };
     assert_eq!(offsets(3), vec![0, 16, 28, 32, 44, 48, 52]);
     assert_eq!(uniform_layout(k, 3).size, 64);

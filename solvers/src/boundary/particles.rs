@@ -4,6 +4,8 @@
 //! particle sees rho_b,i = sum_b Psi_b W_ib and g_b,i = sum_b Psi_b grad W_ib.
 
 use super::{BoundaryModel, mesh_sampling, sampling};
+use crate::neighbors::cell_structure::Scratch;
+use crate::neighbors::neighbor_list::around_cells;
 use crate::neighbors::{CellGrid, CellStructure, NeighborList};
 use adasph_runtime::{
     Backend, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SdfPrimitive,
@@ -24,35 +26,51 @@ pub fn boundary_volume(x: Field<Vec>, h: Field<Real>, rho0: Param<Real>, max_psi
     psi[i] = min(rho0 / sum, max_psi);
 }
 
-/// The boundary's density contribution and gradient sum at every fluid particle.
+/// The boundary's density contribution and gradient sum at every fluid particle, straight
+/// from the boundary's cell structure: `around` holds, for each fluid particle, the occupied
+/// boundary cells around it (`neighbor_cells`), so no fluid-boundary list is built. Only
+/// pairs within the support are summed, in cell order: the sums of a list would be the same.
 #[kernel]
 pub fn particle_boundary_terms(
     x: Field<Vec>,
     h: Field<Real>,
-    boundary_x: Field<Vec, Boundary>,
-    boundary_h: Field<Real, Boundary>,
-    boundary_psi: Field<Real, Boundary>,
+    boundary_x: Array<Vec>,
+    boundary_h: Array<Real>,
+    boundary_psi: Array<Real>,
+    cell_begin: Array<u32>,
+    around: Array<u32>,
+    cells: Param<u32>,
     boundary_density: Out<Real>,
     boundary_gradient: Out<Vec>,
 ) {
     let mut density = 0.0;
     let mut gradient = vec_zero();
-    for b in neighbors_in(Boundary) {
-        let r = x[i] - boundary_x[b];
-        let hib = 0.5 * (h[i] + boundary_h[b]);
-        density += boundary_psi[b] * w(r, hib);
-        gradient += boundary_psi[b] * grad_w(r, hib);
+    let stride = select(DIM == 2, 9u32, 27u32);
+    for c in 0..stride {
+        let cell = around[i * stride + c];
+        if cell == cells {
+            continue;
+        }
+        for b in cell_begin[cell]..cell_begin[cell + 1] {
+            let r = x[i] - boundary_x[b];
+            let hib = 0.5 * (h[i] + boundary_h[b]);
+            if dot(r, r) < hib * hib {
+                density += boundary_psi[b] * w(r, hib);
+                gradient += boundary_psi[b] * grad_w(r, hib);
+            }
+        }
     }
     boundary_density[i] = density;
     boundary_gradient[i] = gradient;
 }
 
-/// Boundary particles sampled on the scene's primitives, their cell structure and the
-/// fluid-to-boundary neighbour list.
+/// Boundary particles sampled on the scene's primitives and their cell structure (built
+/// once: the boundary is static).
 pub struct ParticleBoundary {
     set: ParticleSet,
     cells: CellStructure,
-    list: NeighborList,
+    /// The boundary cells around each fluid particle.
+    around: Scratch,
 }
 
 impl ParticleBoundary {
@@ -98,7 +116,7 @@ impl ParticleBoundary {
         let mut cells = CellStructure::new();
         cells.build(backend, &mut set, grid)?;
         let mut own = NeighborList::new();
-        let nb = own.build(backend, &set, &set, &cells)?;
+        let nb = own.build(backend, &set, &cells)?;
         KernelLaunch::new(&boundary_volume, &set)
             .real("rho0", rho0)
             .real("max_psi", max_psi)
@@ -108,13 +126,25 @@ impl ParticleBoundary {
         Ok(ParticleBoundary {
             set,
             cells,
-            list: NeighborList::new(),
+            around: Scratch::default(),
         })
     }
 
     /// The boundary particles (fields x, h, psi).
     pub fn set(&self) -> &ParticleSet {
         &self.set
+    }
+
+    /// Free its device buffers.
+    pub fn release(self, backend: &mut dyn Backend) {
+        let ParticleBoundary {
+            set,
+            mut cells,
+            mut around,
+        } = self;
+        set.free(backend);
+        cells.release(backend);
+        around.release(backend);
     }
 }
 
@@ -132,17 +162,18 @@ impl BoundaryModel for ParticleBoundary {
     }
 
     fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
-        let nb = self.list.build(backend, fluid, &self.set, &self.cells)?;
         let missing = |f: &str| RuntimeError::NoSuchField {
             set: "boundary".into(),
             field: f.into(),
         };
+        let around = around_cells(backend, &self.set, &self.cells, Some(fluid), &mut self.around)?;
         KernelLaunch::new(&particle_boundary_terms, fluid)
-            .other_set("Boundary", &self.set)
             .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
             .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
             .buffer("boundary_psi", self.set.buffer("psi").ok_or_else(|| missing("psi"))?)
-            .neighbors(Some("Boundary"), nb)
+            .buffer("cell_begin", self.cells.cell_begin.get())
+            .buffer("around", around)
+            .u32("cells", self.cells.cells() as u32)
             .run(backend)?;
         Ok(())
     }

@@ -49,7 +49,10 @@ impl NeighborSearch {
         &cell_structure::write_cells,
         &cell_structure::hash_cells,
         &cell_structure::write_buckets,
+        &neighbor_list::neighbor_cells,
         &neighbor_list::neighbor_pass,
+        &neighbor_list::max_count,
+        &neighbor_list::compact_neighbors,
     ];
 
     /// A search over the domain `[lo, hi]` (particles outside it are clamped into the
@@ -72,7 +75,7 @@ impl NeighborSearch {
         set: &mut ParticleSet,
     ) -> Result<NeighborBuffers, NeighborError> {
         if set.is_empty() {
-            return Ok(self.list.build(backend, set, set, &CellStructure::new())?);
+            return Ok(self.list.build(backend, set, &CellStructure::new())?);
         }
         let h_max = KernelLaunch::new(&grid::max_support, set)
             .run(backend)?
@@ -80,7 +83,7 @@ impl NeighborSearch {
             .unwrap_or(f64::NAN);
         let grid = CellGrid::new(self.dim, self.lo, self.hi, h_max)?;
         self.cells.build(backend, set, grid)?;
-        Ok(self.list.build(backend, set, set, &self.cells)?)
+        Ok(self.list.build(backend, set, &self.cells)?)
     }
 
     pub fn cells(&self) -> &CellStructure {

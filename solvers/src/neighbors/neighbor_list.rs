@@ -1,72 +1,104 @@
-//! Compressed neighbour lists from a cell structure: for each query particle i, every
-//! particle j of the target set with |x_i - x_j| < h_ij, h_ij = (h_i + h_j) / 2, found in
-//! the 3^d cells around i's cell. Two passes of the same kernel: count, exclusive scan into
-//! offsets, fill. The order (cells by offset, particles by sorted index) is the same on
-//! every backend.
+//! Compressed neighbour lists of a set in its own cell structure: for each particle i, every
+//! particle j with |x_i - x_j| < h_ij, h_ij = (h_i + h_j) / 2, found in the 3^d cells around
+//! i's cell. The cells around each occupied cell are looked up in the hash table once per
+//! cell (`neighbor_cells`), not once per particle. One candidate pass counts each particle's
+//! neighbours and keeps the first `width` of them in a fixed-width row; after the exclusive
+//! scan into offsets the rows are compacted into the list. Only when a particle has more than
+//! `width` neighbours does a second candidate pass write the list. The order (cells by
+//! offset, particles by sorted index) is the same on every backend and in either path.
 
 use super::cell_structure::{CellStructure, EMPTY_BUCKET, Scratch, cell_hash};
 use super::grid::{cell_coordinate, morton_key};
 use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleSet, RuntimeError, kernel};
 
-/// One pass over the cells around each query particle: counts its neighbours into `count`
-/// and, when `write_list == 1`, writes them to `list` from `offsets[i]` on.
+/// For each query point q, the occupied cells around its cell: `around[3^d q + k]` is the
+/// cell at offset k (x fastest, offsets -1, 0, 1), or `cells` where that cell is empty or
+/// outside the grid. With `by_cell == 1` the points are the occupied cells of the structure
+/// itself, each standing in for all its particles by its first one (they share the cell's
+/// clamped coordinates); otherwise they are the particles `x[q]` of another set.
+#[kernel]
+pub fn neighbor_cells(
+    x: Array<Vec>,
+    cell_begin: Array<u32>,
+    cell_key: Array<u32>,
+    cell_hash_sorted: Array<u32>,
+    cell_by_hash: Array<u32>,
+    bucket_begin: Array<u32>,
+    origin: Param<Vec>,
+    cell_size: Param<Real>,
+    grid_max: Param<Vec>,
+    shift: Param<u32>,
+    cells: Param<u32>,
+    by_cell: Param<u32>,
+    around: Scatter<u32>,
+) {
+    let mut p = x[i];
+    if by_cell == 1 {
+        p = x[cell_begin[i]];
+    }
+    let cx = to_i32(cell_coordinate(p, origin, cell_size, grid_max, 0u32));
+    let cy = to_i32(cell_coordinate(p, origin, cell_size, grid_max, 1u32));
+    let cz = to_i32(cell_coordinate(p, origin, cell_size, grid_max, 2u32));
+    let gx = to_i32(component(grid_max, 0u32));
+    let gy = to_i32(component(grid_max, 1u32));
+    let gz = to_i32(component(grid_max, 2u32));
+    let stride = select(DIM == 2, 9u32, 27u32);
+    for c in 0..stride {
+        let nx = cx + to_i32(c % 3) - 1;
+        let ny = cy + to_i32((c / 3) % 3) - 1;
+        let nz = select(DIM == 2, cz, cz + to_i32(c / 9) - 1);
+        let mut cell = cells;
+        if nx >= 0 && ny >= 0 && nz >= 0 && nx <= gx && ny <= gy && nz <= gz {
+            let key: u32 = morton_key(to_u32(nx), to_u32(ny), to_u32(nz));
+            let bucket: u32 = cell_hash(key, shift);
+            let first = bucket_begin[bucket];
+            if first != 4294967295u32 {
+                for k in first..cells {
+                    if cell_hash_sorted[k] != bucket {
+                        break;
+                    }
+                    let candidate = cell_by_hash[k];
+                    if cell_key[candidate] == key {
+                        cell = candidate;
+                        break;
+                    }
+                }
+            }
+        }
+        around[i * stride + c] = cell;
+    }
+}
+
+/// One candidate pass over the cells around each particle's cell (particle i is in cell
+/// `run_rank[i] + run_start[i] - 1`): counts its neighbours into `count` and writes them to
+/// `list`: from `offsets[i]` on when `write_list == 1`, else the first `width` of them to the
+/// row `i width ..` (a count over `width` tells the host that the rows do not suffice).
 #[kernel]
 pub fn neighbor_pass(
     x: Field<Vec>,
     h: Field<Real>,
     target_x: Array<Vec>,
     target_h: Array<Real>,
+    run_start: Array<u32>,
+    run_rank: Array<u32>,
     cell_begin: Array<u32>,
-    cell_key: Array<u32>,
-    cell_hash_sorted: Array<u32>,
-    cell_by_hash: Array<u32>,
-    bucket_begin: Array<u32>,
+    around: Array<u32>,
     offsets: Array<u32>,
-    origin: Param<Vec>,
-    cell_size: Param<Real>,
-    grid_max: Param<Vec>,
-    shift: Param<u32>,
     cells: Param<u32>,
+    width: Param<u32>,
     write_list: Param<u32>,
     count: Out<u32>,
     list: Scatter<u32>,
 ) {
-    let cx = to_i32(cell_coordinate(x[i], origin, cell_size, grid_max, 0u32));
-    let cy = to_i32(cell_coordinate(x[i], origin, cell_size, grid_max, 1u32));
-    let cz = to_i32(cell_coordinate(x[i], origin, cell_size, grid_max, 2u32));
-    let gx = to_i32(component(grid_max, 0u32));
-    let gy = to_i32(component(grid_max, 1u32));
-    let gz = to_i32(component(grid_max, 2u32));
-    let mut base = 0u32;
+    let stride = select(DIM == 2, 9u32, 27u32);
+    let row = (run_rank[i] + run_start[i] - 1u32) * stride;
+    let mut base = i * width;
     if write_list == 1 {
         base = offsets[i];
     }
-    let around = select(DIM == 2, 9u32, 27u32);
     let mut found = 0u32;
-    for c in 0..around {
-        let nx = cx + to_i32(c % 3) - 1;
-        let ny = cy + to_i32((c / 3) % 3) - 1;
-        let nz = select(DIM == 2, cz, cz + to_i32(c / 9) - 1);
-        if nx < 0 || ny < 0 || nz < 0 || nx > gx || ny > gy || nz > gz {
-            continue;
-        }
-        let key: u32 = morton_key(to_u32(nx), to_u32(ny), to_u32(nz));
-        let bucket: u32 = cell_hash(key, shift);
-        let first = bucket_begin[bucket];
-        if first == 4294967295u32 {
-            continue;
-        }
-        let mut cell = cells;
-        for k in first..cells {
-            if cell_hash_sorted[k] != bucket {
-                break;
-            }
-            let candidate = cell_by_hash[k];
-            if cell_key[candidate] == key {
-                cell = candidate;
-                break;
-            }
-        }
+    for c in 0..stride {
+        let cell = around[row + c];
         if cell == cells {
             continue;
         }
@@ -74,7 +106,7 @@ pub fn neighbor_pass(
             let r = x[i] - target_x[j];
             let hij = 0.5 * (h[i] + target_h[j]);
             if dot(r, r) < hij * hij {
-                if write_list == 1 {
+                if write_list == 1 || found < width {
                     list[base + found] = j;
                 }
                 found += 1;
@@ -84,84 +116,176 @@ pub fn neighbor_pass(
     count[i] = found;
 }
 
+/// Copy each particle's row (`neighbor_pass` with `write_list == 0`, no count over `width`)
+/// into the compressed list.
+#[kernel]
+pub fn compact_neighbors(
+    count: Field<u32>,
+    rows: Array<u32>,
+    offsets: Array<u32>,
+    width: Param<u32>,
+    list: Scatter<u32>,
+) {
+    let base = offsets[i];
+    let row = i * width;
+    for k in 0..count[i] {
+        list[base + k] = rows[row + k];
+    }
+}
+
+/// The largest neighbour count.
+#[kernel(reduce = max)]
+pub fn max_count(count: Field<u32>) -> u32 {
+    count[i]
+}
+
 const _: () = assert!(
     EMPTY_BUCKET == 4294967295u32,
-    "neighbor_pass spells EMPTY_BUCKET as a literal"
+    "neighbor_cells spells EMPTY_BUCKET as a literal"
 );
 
-/// The neighbour list of a query set in a target set's cell structure.
+/// Rows wider than this many entries in all are not used (memory): two candidate passes.
+const MAX_ROW_ENTRIES: usize = 1 << 26;
+
+/// Fill `around` (see [`neighbor_cells`]) for the occupied cells of `cells` (`query` is
+/// `None`) or for the particles of `query`, in the grid of `cells`. Returns the buffer.
+pub(crate) fn around_cells(
+    backend: &mut dyn Backend,
+    set: &ParticleSet,
+    cells: &CellStructure,
+    query: Option<&ParticleSet>,
+    around: &mut Scratch,
+) -> Result<adasph_runtime::BufferId, RuntimeError> {
+    let grid = cells.grid().expect("the cell structure was built");
+    let stride = if grid.dim == 2 { 9 } else { 27 };
+    let (points, count) = match query {
+        Some(q) => (q, q.len()),
+        None => (set, cells.cells()),
+    };
+    let x = points.buffer("x").ok_or_else(|| RuntimeError::NoSuchField {
+        set: points.name().to_string(),
+        field: "x".to_string(),
+    })?;
+    let id = around.ensure(backend, ElemType::U32, stride * count)?;
+    if count == 0 {
+        return Ok(id);
+    }
+    KernelLaunch::new(&neighbor_cells, points)
+        .count(count)
+        .buffer("x", x)
+        .buffer("cell_begin", cells.cell_begin.get())
+        .buffer("cell_key", cells.cell_key.get())
+        .buffer("cell_hash_sorted", cells.cell_hash_sorted())
+        .buffer("cell_by_hash", cells.cell_by_hash.get())
+        .buffer("bucket_begin", cells.bucket_begin.get())
+        .vec("origin", grid.origin)
+        .real("cell_size", grid.cell_size)
+        .vec("grid_max", grid.grid_max)
+        .u32("shift", cells.hash_shift())
+        .u32("cells", cells.cells() as u32)
+        .u32("by_cell", query.is_none() as u32)
+        .buffer("around", id)
+        .run(backend)?;
+    Ok(id)
+}
+
+/// The neighbour list of a set in its own cell structure.
 #[derive(Debug, Default)]
 pub struct NeighborList {
+    around: Scratch,
     counts: Scratch,
     offsets: Scratch,
+    rows: Scratch,
     list: Scratch,
-    dummy_offsets: Scratch,
-    dummy_list: Scratch,
+    dummy: Scratch,
+    /// Entries per row of the first pass; grows when a particle has more neighbours.
+    width: usize,
     pairs: usize,
     particles: usize,
 }
 
 impl NeighborList {
     pub fn new() -> Self {
-        Self::default()
+        NeighborList {
+            width: 64,
+            ..Self::default()
+        }
     }
 
-    /// Build the list of `query`'s neighbours in `target`, whose cell structure is `cells`
-    /// (for a set's own neighbours, `query` and `target` are the same set). Both sets have
-    /// the fields `x` (Vec) and `h` (Real).
+    /// Build the list of `set`'s neighbours in its own cell structure `cells` (built from
+    /// the set in its current order). The set has the fields `x` (Vec) and `h` (Real).
     pub fn build(
         &mut self,
         backend: &mut dyn Backend,
-        query: &ParticleSet,
-        target: &ParticleSet,
+        set: &ParticleSet,
         cells: &CellStructure,
     ) -> Result<NeighborBuffers, RuntimeError> {
-        let n = query.len();
+        let n = set.len();
         self.particles = n;
         let counts = self.counts.ensure(backend, ElemType::U32, n)?;
         let offsets = self.offsets.ensure(backend, ElemType::U32, n + 1)?;
-        let dummy_offsets = self.dummy_offsets.ensure(backend, ElemType::U32, 1)?;
-        let dummy_list = self.dummy_list.ensure(backend, ElemType::U32, 1)?;
-        let grid = match cells.grid() {
-            Some(g) if n > 0 && cells.particles() > 0 => g,
-            _ => {
-                // Nobody has neighbours: offsets all zero.
-                backend.fill(offsets, adasph_runtime::ParamValue::U32(0))?;
-                self.pairs = 0;
-                let list = self.list.ensure(backend, ElemType::U32, 1)?;
-                return Ok(NeighborBuffers { offsets, list });
-            }
-        };
+        let dummy = self.dummy.ensure(backend, ElemType::U32, 1)?;
+        if n == 0 || cells.particles() != n || cells.grid().is_none() {
+            // Nobody has neighbours: offsets all zero.
+            backend.fill(offsets, adasph_runtime::ParamValue::U32(0))?;
+            self.pairs = 0;
+            let list = self.list.ensure(backend, ElemType::U32, 1)?;
+            return Ok(NeighborBuffers { offsets, list });
+        }
+        let around = around_cells(backend, set, cells, None, &mut self.around)?;
         let missing = |name: &str| RuntimeError::NoSuchField {
-            set: target.name().to_string(),
+            set: set.name().to_string(),
             field: name.to_string(),
         };
-        let target_x = target.buffer("x").ok_or_else(|| missing("x"))?;
-        let target_h = target.buffer("h").ok_or_else(|| missing("h"))?;
+        let x = set.buffer("x").ok_or_else(|| missing("x"))?;
+        let h = set.buffer("h").ok_or_else(|| missing("h"))?;
+        let width = if n * self.width <= MAX_ROW_ENTRIES {
+            self.width
+        } else {
+            0
+        };
+        let rows = if width > 0 {
+            self.rows.ensure(backend, ElemType::U32, n * width)?
+        } else {
+            dummy
+        };
         let launch = |write: bool, offsets, list| {
-            KernelLaunch::new(&neighbor_pass, query)
-                .buffer("target_x", target_x)
-                .buffer("target_h", target_h)
+            KernelLaunch::new(&neighbor_pass, set)
+                .buffer("target_x", x)
+                .buffer("target_h", h)
+                .buffer("run_start", cells.run_start.get())
+                .buffer("run_rank", cells.run_rank.get())
                 .buffer("cell_begin", cells.cell_begin.get())
-                .buffer("cell_key", cells.cell_key.get())
-                .buffer("cell_hash_sorted", cells.cell_hash_sorted())
-                .buffer("cell_by_hash", cells.cell_by_hash.get())
-                .buffer("bucket_begin", cells.bucket_begin.get())
+                .buffer("around", around)
                 .buffer("offsets", offsets)
-                .vec("origin", grid.origin)
-                .real("cell_size", grid.cell_size)
-                .vec("grid_max", grid.grid_max)
-                .u32("shift", cells.hash_shift())
                 .u32("cells", cells.cells() as u32)
+                .u32("width", width as u32)
                 .u32("write_list", write as u32)
                 .buffer("count", counts)
                 .buffer("list", list)
         };
-        launch(false, dummy_offsets, dummy_list).run(backend)?;
+        launch(false, dummy, rows).run(backend)?;
+        let most = KernelLaunch::new(&max_count, set)
+            .buffer("count", counts)
+            .run(backend)?
+            .as_u32()
+            .unwrap_or(u32::MAX) as usize;
         let pairs = backend.exclusive_scan(counts, offsets, n)? as usize;
         self.pairs = pairs;
         let list = self.list.ensure(backend, ElemType::U32, pairs)?;
-        launch(true, offsets, list).run(backend)?;
+        if most <= width {
+            KernelLaunch::new(&compact_neighbors, set)
+                .buffer("count", counts)
+                .buffer("rows", rows)
+                .buffer("offsets", offsets)
+                .u32("width", width as u32)
+                .buffer("list", list)
+                .run(backend)?;
+        } else {
+            launch(true, offsets, list).run(backend)?;
+            // Room for the next build (the list is the same either way).
+            self.width = self.width.max((most + most / 4).next_multiple_of(8));
+        }
         Ok(NeighborBuffers { offsets, list })
     }
 
@@ -175,11 +299,12 @@ impl NeighborList {
 
     pub fn release(&mut self, backend: &mut dyn Backend) {
         for s in [
+            &mut self.around,
             &mut self.counts,
             &mut self.offsets,
+            &mut self.rows,
             &mut self.list,
-            &mut self.dummy_offsets,
-            &mut self.dummy_list,
+            &mut self.dummy,
         ] {
             s.release(backend);
         }
