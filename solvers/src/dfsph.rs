@@ -49,6 +49,7 @@ pub fn dfsph_density_pressure(
     dt: Param<Real>,
     deviation: Out<Real>,
     dp: Out<Real>,
+    dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     for j in neighbors() {
@@ -57,6 +58,7 @@ pub fn dfsph_density_pressure(
     let e = max(rho[i] + dt * rate - rho0, 0.0);
     deviation[i] = e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / (dt * dt);
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
 }
 
 /// Divergence step: the density change rate D rho_i / Dt (only compression, eq. 8),
@@ -78,6 +80,7 @@ pub fn dfsph_divergence_pressure(
     min_neighbors: Param<u32>,
     deviation: Out<Real>,
     dp: Out<Real>,
+    dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
@@ -88,6 +91,7 @@ pub fn dfsph_divergence_pressure(
     let e = select(count > min_neighbors, max(rate, 0.0), 0.0);
     deviation[i] = dt * e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
 }
 
 /// An applied increment joins the step's pressure `p` (warm start included, for output) and
@@ -105,23 +109,24 @@ pub fn accumulate_divergence_pressure(dp: Field<Real>, pv: InOut<Real>, pv_step:
     pv_step[i] += dp[i];
 }
 
-/// The velocity update of a pressure increment dp (both solvers and the warm starts).
+/// The velocity update of a pressure increment dp (both solvers and the warm starts), from
+/// `dp_rho2` = dp / rho^2, which the kernels that write dp store with it (one division per
+/// particle instead of one per pair).
 #[kernel]
 pub fn pressure_velocity_update(
     x: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
-    rho: Field<Real>,
-    dp: Field<Real>,
+    dp_rho2: Field<Real>,
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
     dt: Param<Real>,
     v: InOut<Vec>,
 ) {
-    let own = dp[i] / (rho[i] * rho[i]);
+    let own = dp_rho2[i];
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + dp[j] / (rho[j] * rho[j])) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + dp_rho2[j]) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
     }
     v[i] -= dt * acc;
 }
@@ -129,8 +134,16 @@ pub fn pressure_velocity_update(
 /// A warm start re-applies the last step's increments (Bender & Koschier 2017, sec. 4.4):
 /// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero.
 #[kernel]
-pub fn warm_start_pressure(scale: Param<Real>, p_step: InOut<Real>, dp: Out<Real>, p: Out<Real>) {
+pub fn warm_start_pressure(
+    rho: Field<Real>,
+    scale: Param<Real>,
+    p_step: InOut<Real>,
+    dp: Out<Real>,
+    dp_rho2: Out<Real>,
+    p: Out<Real>,
+) {
     dp[i] = scale * p_step[i];
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
     p[i] = dp[i];
     p_step[i] = 0.0;
 }
