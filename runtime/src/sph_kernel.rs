@@ -83,39 +83,35 @@ impl Shape for WendlandC4 {
     }
 }
 
+// Both pieces are evaluated and one is selected: no branch on q < 1/2 to mispredict in the
+// neighbour loops (the unused piece may be infinite at q = 0; it is discarded).
 impl Shape for CubicSpline {
     const C2: f64 = 80.0 / (7.0 * std::f64::consts::PI);
     const C3: f64 = 16.0 / std::f64::consts::PI;
     // q < 1/2: w = 1/2 - 3q^2 + 3q^3; else w = (1-q)^3
     #[inline(always)]
     fn shape_w<S: Scalar>(q: S) -> S {
-        if q < S::from_f64(0.5) {
-            S::from_f64(0.5) + q * q * (S::from_f64(-3.0) + q * S::from_f64(3.0))
-        } else {
-            let t = S::ONE - q;
-            t * t * t
-        }
+        let inner = S::from_f64(0.5) + q * q * (S::from_f64(-3.0) + q * S::from_f64(3.0));
+        let t = S::ONE - q;
+        let outer = t * t * t;
+        if q < S::from_f64(0.5) { inner } else { outer }
     }
     // q < 1/2: w' = q (9q - 6); else w' = -3 (1-q)^2
     #[inline(always)]
     fn shape_g<S: Scalar>(q: S) -> S {
-        if q < S::from_f64(0.5) {
-            S::from_f64(-6.0) + q * S::from_f64(9.0)
-        } else {
-            let t = S::ONE - q;
-            S::from_f64(-3.0) * t * t / q
-        }
+        let inner = S::from_f64(-6.0) + q * S::from_f64(9.0);
+        let t = S::ONE - q;
+        let outer = S::from_f64(-3.0) * t * t / q;
+        if q < S::from_f64(0.5) { inner } else { outer }
     }
     // q < 1/2: s = d/2 + q^2 (-(3d + 6) + (3d + 9) q); else s = (1-q)^2 (d (1-q) - 3q)
     #[inline(always)]
     fn shape_s<S: Scalar>(q: S, d: S) -> S {
-        if q < S::from_f64(0.5) {
-            let three_d = S::from_f64(3.0) * d;
-            S::from_f64(0.5) * d + q * q * ((-three_d - S::from_f64(6.0)) + q * (three_d + S::from_f64(9.0)))
-        } else {
-            let t = S::ONE - q;
-            t * t * (d * t - S::from_f64(3.0) * q)
-        }
+        let three_d = S::from_f64(3.0) * d;
+        let inner = S::from_f64(0.5) * d + q * q * ((-three_d - S::from_f64(6.0)) + q * (three_d + S::from_f64(9.0)));
+        let t = S::ONE - q;
+        let outer = t * t * (d * t - S::from_f64(3.0) * q);
+        if q < S::from_f64(0.5) { inner } else { outer }
     }
 }
 
