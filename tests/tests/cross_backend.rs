@@ -573,7 +573,7 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
         backend.set_sph_kernel(sph);
         let mut wall = ParticleBoundary::new(
             backend,
-            &[tank.clone()],
+            std::slice::from_ref(&tank),
             &[],
             dim,
             [0.0; 3],
