@@ -49,6 +49,7 @@ pub fn dfsph_density_pressure(
     dt: Param<Real>,
     deviation: Out<Real>,
     dp: Out<Real>,
+    dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     for j in neighbors() {
@@ -57,6 +58,7 @@ pub fn dfsph_density_pressure(
     let e = max(rho[i] + dt * rate - rho0, 0.0);
     deviation[i] = e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / (dt * dt);
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
 }
 
 /// Divergence step: the density change rate D rho_i / Dt (only compression, eq. 8),
@@ -78,6 +80,7 @@ pub fn dfsph_divergence_pressure(
     min_neighbors: Param<u32>,
     deviation: Out<Real>,
     dp: Out<Real>,
+    dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
@@ -95,6 +98,7 @@ pub fn dfsph_divergence_pressure(
     let e = select(count > min_neighbors, max(rate, 0.0), 0.0);
     deviation[i] = dt * e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
 }
 
 /// An applied increment joins the step's pressure `p` (warm start included, for output) and
@@ -112,23 +116,24 @@ pub fn accumulate_divergence_pressure(dp: Field<Real>, pv: InOut<Real>, pv_step:
     pv_step[i] += dp[i];
 }
 
-/// The velocity update of a pressure increment dp (both solvers and the warm starts).
+/// The velocity update of a pressure increment dp (both solvers and the warm starts), from
+/// `dp_rho2` = dp / rho^2, which the kernels that write dp store with it (one division per
+/// particle instead of one per pair).
 #[kernel]
 pub fn pressure_velocity_update(
     x: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
-    rho: Field<Real>,
-    dp: Field<Real>,
+    dp_rho2: Field<Real>,
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
     dt: Param<Real>,
     v: InOut<Vec>,
 ) {
-    let own = dp[i] / (rho[i] * rho[i]);
+    let own = dp_rho2[i];
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + dp[j] / (rho[j] * rho[j])) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + dp_rho2[j]) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
     }
     v[i] -= dt * acc;
 }
@@ -140,13 +145,16 @@ pub fn pressure_velocity_update(
 /// apart throws them further and adds kinetic energy (13 % for a block thrown at a wall).
 #[kernel]
 pub fn warm_start_pressure(
+    rho: Field<Real>,
     scale: Param<Real>,
     deviation: Field<Real>,
     p_step: InOut<Real>,
     dp: Out<Real>,
+    dp_rho2: Out<Real>,
     p: Out<Real>,
 ) {
     dp[i] = select(deviation[i] > 0.0, scale * p_step[i], 0.0);
+    dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
     p[i] = dp[i];
     p_step[i] = 0.0;
 }
