@@ -139,21 +139,20 @@ pub fn pressure_velocity_update(
 }
 
 /// A warm start re-applies the last step's increments (Bender & Koschier 2017, sec. 4.4):
-/// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero. As in
-/// SPlisHSPlasH it applies only where the current velocities compress (`deviation` > 0, from
-/// the solve's own measure): re-applying an impact's push to particles that already move
-/// apart throws them further and adds kinetic energy (13 % for a block thrown at a wall).
+/// dp = scale p_step, the step's pressure starts from it, and p_step restarts from zero. It
+/// applies everywhere: restricted to the particles the current velocities compress (as
+/// SPlisHSPlasH does), the 3-D hydrostatic column settled worse (probe L2 2.6 % instead of
+/// 1.4 %), although a block thrown at a wall then gained less energy (docs/solvers.md).
 #[kernel]
 pub fn warm_start_pressure(
     rho: Field<Real>,
     scale: Param<Real>,
-    deviation: Field<Real>,
     p_step: InOut<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
     p: Out<Real>,
 ) {
-    dp[i] = select(deviation[i] > 0.0, scale * p_step[i], 0.0);
+    dp[i] = scale * p_step[i];
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
     p[i] = dp[i];
     p_step[i] = 0.0;

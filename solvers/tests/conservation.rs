@@ -107,7 +107,7 @@ fn iisph_never_gains_kinetic_energy_without_driving_forces() {
 }
 
 #[test]
-#[ignore = "known defect: DFSPH gains 1.6 % (particle walls) and 16 % (SDF walls) of kinetic energy at the impact"]
+#[ignore = "known defect: DFSPH gains 13 % (particle walls) and 17 % (SDF walls) of kinetic energy at the impact"]
 fn dfsph_never_gains_kinetic_energy_without_driving_forces() {
     never_gains_energy("dfsph");
 }

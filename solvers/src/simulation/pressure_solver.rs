@@ -189,18 +189,15 @@ impl Dfsph {
     }
 
     /// Start the pressure `total` and the increments `step` of a solve: from the last step's
-    /// increments times `scale` (applied to the velocities) where the current velocities
-    /// compress, or from zero.
+    /// increments times `scale` (applied to the velocities), or from zero.
     fn start_from(
         &self,
         ctx: &mut StepContext<'_>,
-        solve: &Solve,
         (total, step): (BufferId, BufferId),
         scale: f64,
         converged: bool,
     ) -> Result<(), RuntimeError> {
         if self.warm_start && converged && ctx.dt_previous > 0.0 {
-            Self::measure(ctx, solve)?;
             KernelLaunch::new(&warm_start_pressure, ctx.fluid)
                 .buffer("p", total)
                 .buffer("p_step", step)
@@ -310,7 +307,7 @@ impl PressureSolver for Dfsph {
             min_neighbors: Some(if ctx.backend.dim() == 2 { 7 } else { 20 }),
         };
         let buffers = Self::pressure_buffers(ctx, "pv", "pv_step")?;
-        self.start_from(ctx, &solve, buffers, scale, self.divergence_converged)?;
+        self.start_from(ctx, buffers, scale, self.divergence_converged)?;
         let report = self.iterate(ctx, &solve);
         self.divergence_dt = ctx.dt;
         ctx.dt = dt;
@@ -335,7 +332,7 @@ impl PressureSolver for Dfsph {
             min_neighbors: None,
         };
         let buffers = Self::pressure_buffers(ctx, "p", "p_step")?;
-        self.start_from(ctx, &solve, buffers, scale, self.density_converged)?;
+        self.start_from(ctx, buffers, scale, self.density_converged)?;
         let report = self.iterate(ctx, &solve)?;
         self.density_dt = ctx.dt;
         self.density_converged = report.error_percent <= self.density_tolerance_percent;
