@@ -5,13 +5,25 @@
 use adasph::validate::{self, CASES, Options, RefTable, Refs};
 use adasph_runtime::BackendSelector;
 
-fn refs() -> Refs {
-    Refs::locate(None).expect("the refs folder beside the repository (../shared/refs)")
+/// The refs folder beside the repository; a checkout without it (a lone clone) skips the
+/// tests that read it, as a machine without a GPU skips the GPU tests, unless
+/// ADASPH_REQUIRE_REFS=1 makes its absence a failure.
+fn refs() -> Option<Refs> {
+    match Refs::locate(None) {
+        Ok(r) => Some(r),
+        Err(e) if std::env::var_os("ADASPH_REQUIRE_REFS").is_none_or(|v| v != "1") => {
+            eprintln!("adasph: validation test skipped: {e}");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
 }
 
 #[test]
 fn reference_tables_load_with_their_values() {
-    let refs = refs();
+    let Some(refs) = refs() else {
+        return;
+    };
     let mm = refs.case("dam_break_2d_martin_moyce_1952").unwrap();
     assert!(mm.title().contains("Martin & Moyce"), "{}", mm.title());
     let front = mm
@@ -91,11 +103,14 @@ fn parse(line: &str) -> Option<Line> {
 
 #[test]
 fn quick_validation_reports_every_case_against_the_references() {
+    let Some(refs) = refs() else {
+        return;
+    };
     let out = std::env::temp_dir().join(format!("adasph-validate-quick-{}", std::process::id()));
     let options = Options {
         quick: true,
         out: out.clone(),
-        refs: None,
+        refs: Some(refs.root),
         backend: BackendSelector::CpuF64,
         cases: Vec::new(),
     };
