@@ -1,18 +1,13 @@
 //! Bad initial states on the 2-D dam break: two overlapping blocks, a jittered lattice
 //! (0.25 spacings, the block inset by a spacing), and one particle placed half a spacing inside the left wall.
 
-use super::{CaseContext, Finding, Stop, StressError, Trial};
-use adasph_runtime::{BackendSelector, HostData};
+use super::{CaseContext, Finding, StressError, Trial};
+use adasph_runtime::HostData;
 
 pub fn run(ctx: &CaseContext<'_>) -> Result<Vec<Finding>, StressError> {
     let end = if ctx.options.quick { 0.03 } else { 0.1 };
     let mut found = Vec::new();
-    let trial = |scene| Trial {
-        scene,
-        selector: BackendSelector::Cpu,
-        stop: Stop::Time(end),
-        every: u64::MAX,
-    };
+    let trial = |scene| Trial::cpu_until(scene, end);
 
     // The second block covers the upper half of the first, shifted by a third of a spacing.
     let base = ctx.scene("dam_break_2d.json", &[], 2.0)?;

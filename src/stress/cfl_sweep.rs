@@ -3,8 +3,7 @@
 //! every run of the sweep is stable.
 
 use super::report::{Curve, StressReport};
-use super::{CaseContext, Finding, Stop, StressError, Trial};
-use adasph_runtime::BackendSelector;
+use super::{CaseContext, Finding, StressError, Trial};
 
 pub const FACTORS: [f64; 9] = [0.1, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5];
 pub const QUICK_FACTORS: [f64; 3] = [0.5, 1.5, 2.5];
@@ -21,14 +20,9 @@ pub fn run(ctx: &CaseContext<'_>, report: &mut StressReport) -> Result<Vec<Findi
     let mut curve = Curve::new(ctx.combination);
     for &factor in factors {
         let scene = ctx.scene("dam_break_2d.json", &[format!("time.cfl={factor}")], 2.0)?;
-        let o = Trial {
-            scene,
-            selector: BackendSelector::Cpu,
-            stop: Stop::Time(end),
-            every: u64::MAX,
-        }
-        .run(|_| Ok(()))
-        .map_err(ctx.failed("cfl sweep"))?;
+        let o = Trial::cpu_until(scene, end)
+            .run(|_| Ok(()))
+            .map_err(ctx.failed("cfl sweep"))?;
         all_stable &= o.stable();
         if all_stable {
             largest_stable = Some(factor);

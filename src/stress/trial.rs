@@ -104,6 +104,16 @@ fn front_and_surface(x: &[f64], dim: usize) -> (f64, f64) {
 }
 
 impl Trial {
+    /// `scene` on the f32 CPU backend until `end` seconds, without position samples.
+    pub fn cpu_until(scene: Scene, end: f64) -> Trial {
+        Trial {
+            scene,
+            selector: BackendSelector::Cpu,
+            stop: Stop::Time(end),
+            every: u64::MAX,
+        }
+    }
+
     /// Run it; `prepare` may change the initial state (a particle moved into a wall).
     pub fn run(
         self,
