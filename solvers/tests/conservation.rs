@@ -2,7 +2,7 @@
 //! particle is created or lost, no mass changes), and without a driving force (no gravity)
 //! the kinetic energy of a block thrown at the wall of a closed box never exceeds its initial
 //! value, with both wall kinds: IISPH holds it; DFSPH and WCSPH gain energy at the impact
-//! (known defects, `#[ignore]`d with their figures).
+//! (known defects: ignored tests whose reasons give the figures).
 
 use adasph_runtime::BackendSelector;
 use adasph_runtime::scene::Scene;
