@@ -19,6 +19,7 @@ pub mod launch_builder;
 pub mod mesh;
 pub mod output;
 pub mod particle_set;
+pub mod point_grid;
 pub mod scalar;
 pub mod scene;
 pub mod sdf;

@@ -2,10 +2,10 @@
 //! Shepard-interpolated pressure gauge and the count of close neighbours (to tell the body
 //! of the fluid from isolated spray).
 
+use adasph_runtime::point_grid::PointGrid;
 use adasph_runtime::sph_kernel::w_of;
 use adasph_runtime::{SVec, SphKernelKind};
 use adasph_solvers::simulation::{Simulation, SimulationError};
-use std::collections::HashMap;
 
 pub struct Snapshot {
     pub dim: usize,
@@ -82,36 +82,19 @@ impl Snapshot {
     /// For every particle, the number of other particles closer than `radius`.
     pub fn neighbour_counts(&self, radius: f64) -> Vec<u32> {
         let d = self.dim;
-        let cell =
-            |x: &[f64]| -> [i64; 3] { std::array::from_fn(|c| if c < d { (x[c] / radius).floor() as i64 } else { 0 }) };
-        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-        for k in 0..self.len() {
-            grid.entry(cell(self.position(k))).or_default().push(k);
-        }
+        let grid = PointGrid::new((0..self.len()).map(|k| self.position(k)), d, [0.0; 3], radius);
         let r2 = radius * radius;
-        let reach: i64 = 1;
         (0..self.len())
             .map(|k| {
                 let xi = self.position(k);
-                let c = cell(xi);
                 let mut n = 0;
-                let zr = if d == 3 { reach } else { 0 };
-                for dz in -zr..=zr {
-                    for dy in -reach..=reach {
-                        for dx in -reach..=reach {
-                            let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                                continue;
-                            };
-                            for &j in list {
-                                let xj = self.position(j);
-                                let dist2: f64 = (0..d).map(|a| (xi[a] - xj[a]).powi(2)).sum();
-                                if j != k && dist2 < r2 {
-                                    n += 1;
-                                }
-                            }
-                        }
+                grid.for_each_near(xi, |j| {
+                    let xj = self.position(j);
+                    let dist2: f64 = (0..d).map(|a| (xi[a] - xj[a]).powi(2)).sum();
+                    if j != k && dist2 < r2 {
+                        n += 1;
                     }
-                }
+                });
                 n
             })
             .collect()

@@ -9,7 +9,7 @@
 //! added below those rows.
 
 use super::{OutputError, invalid, write_atomic};
-use std::collections::HashMap;
+use crate::point_grid::PointGrid;
 use std::path::Path;
 
 /// Viridis (matplotlib's perceptually uniform map) at 16 evenly spaced stops.
@@ -312,41 +312,17 @@ fn estimate_radius(positions: &[f64], d: usize) -> f64 {
     if !(cell.is_finite() && cell > 0.0) {
         return 0.0;
     }
-    let key = |p: &[f64]| -> [i64; 3] {
-        std::array::from_fn(|k| {
-            if k < d {
-                ((p[k] - lo[k]) / cell).floor() as i64
-            } else {
-                0
-            }
-        })
-    };
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-    for (i, p) in points.iter().enumerate() {
-        grid.entry(key(p)).or_default().push(i);
-    }
+    let grid = PointGrid::new(points.iter().copied(), d, lo, cell);
     let stride = (n / 2000).max(1);
-    let reach: i64 = 1;
     let mut nearest = Vec::new();
     for i in (0..n).step_by(stride) {
-        let c = key(points[i]);
         let mut best = f64::INFINITY;
-        let zr = if d == 3 { reach } else { 0 };
-        for dz in -zr..=zr {
-            for dy in -reach..=reach {
-                for dx in -reach..=reach {
-                    let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &j in list {
-                        let dist2: f64 = (0..d).map(|k| (points[i][k] - points[j][k]).powi(2)).sum();
-                        if dist2 > 0.0 && dist2 < best {
-                            best = dist2;
-                        }
-                    }
-                }
+        grid.for_each_near(points[i], |j| {
+            let dist2: f64 = (0..d).map(|k| (points[i][k] - points[j][k]).powi(2)).sum();
+            if dist2 > 0.0 && dist2 < best {
+                best = dist2;
             }
-        }
+        });
         if best.is_finite() {
             nearest.push(best.sqrt());
         }
