@@ -10,6 +10,7 @@ pub const ALL: &[(&str, Builtin)] = &[
     ("length", Builtin::Length),
     ("length_squared", Builtin::LengthSquared),
     ("normalize", Builtin::Normalize),
+    ("min_image", Builtin::MinImage),
     ("vec_zero", Builtin::VecZero),
     ("sqrt", Builtin::Sqrt),
     ("abs", Builtin::Abs),
@@ -71,7 +72,7 @@ pub fn arity(b: Builtin) -> usize {
     match b {
         VecZero | ParticleCount => 0,
         Length | LengthSquared | Normalize | Sqrt | Abs | Exp | Floor | Sdf | SdfGrad | ToReal | ToU32 | ToI32 => 1,
-        W | GradW | DwDh | Dot | Min | Max | Powf | Component => 2,
+        W | GradW | DwDh | Dot | MinImage | Min | Max | Powf | Component => 2,
         Clamp | Select => 3,
     }
 }
@@ -91,7 +92,7 @@ pub fn arg_types(b: Builtin) -> &'static [Option<Ty>] {
     const VU: &[Option<Ty>] = &[Some(Ty::Vec), Some(Ty::U32)];
     match b {
         W | GradW | DwDh => VR,
-        Dot => VV,
+        Dot | MinImage => VV,
         Length | LengthSquared | Normalize | Sdf | SdfGrad => V,
         Sqrt | Exp | Floor => R,
         Powf => RR,
@@ -109,7 +110,7 @@ pub fn result_type(b: Builtin, args: &[Ty]) -> Ty {
     use Builtin::*;
     match b {
         W | DwDh | Dot | Length | LengthSquared | Sqrt | Exp | Floor | Powf | Sdf | Component | ToReal => Ty::Real,
-        GradW | Normalize | VecZero | SdfGrad => Ty::Vec,
+        GradW | Normalize | MinImage | VecZero | SdfGrad => Ty::Vec,
         ParticleCount | ToU32 => Ty::U32,
         ToI32 => Ty::I32,
         Abs | Min | Max | Clamp => args.first().copied().unwrap_or(Ty::Unknown),

@@ -290,6 +290,10 @@ impl RustEmitter<'_> {
                 let x = &a[0];
                 quote_spanned!(span=> #rt::SVec::normalize(#x))
             }
+            Builtin::MinImage => {
+                let (r, period) = (&a[0], &a[1]);
+                quote_spanned!(span=> #rt::SVec::min_image(#r, #period))
+            }
             Builtin::VecZero => quote_spanned!(span=> #rt::SVec::<__S, __D>::zero()),
             Builtin::Sqrt => {
                 let x = &a[0];

@@ -228,6 +228,7 @@ impl<'a> WgslEmitter<'a> {
                             Builtin::Length => "length",
                             Builtin::LengthSquared => "length_squared",
                             Builtin::Normalize => "normalize_safe",
+                            Builtin::MinImage => "min_image",
                             Builtin::VecZero => "vec_zero",
                             Builtin::Sqrt => "sqrt",
                             Builtin::Abs => "abs",

@@ -156,6 +156,7 @@ pub enum Builtin {
     Length,
     LengthSquared,
     Normalize,
+    MinImage,
     VecZero,
     Sqrt,
     Abs,

@@ -308,7 +308,11 @@ impl<'s> KernelLaunch<'s> {
     fn resolve_param(&self, backend: &dyn Backend, p: &ParamMeta, n: usize) -> Result<LaunchArg, RuntimeError> {
         let kernel = self.err();
         if p.kind == ParamKind::Param {
-            let v = *lookup(&self.values, p.name).ok_or(BindError::MissingParam { kernel, param: p.name })?;
+            // The launch's own value, else the set's (`ParticleSet::set_param`).
+            let v = lookup(&self.values, p.name)
+                .copied()
+                .or_else(|| self.set.param(p.name))
+                .ok_or(BindError::MissingParam { kernel, param: p.name })?;
             if v.elem_type() != p.ty {
                 return Err(BindError::ValueType {
                     kernel,

@@ -35,7 +35,7 @@ pub use fields::{FieldError, FieldPlan, MemoryReport};
 pub use kernel_meta::*;
 pub use launch_builder::{BindError, KernelLaunch};
 pub use mesh::TriangleMesh;
-pub use particle_set::{ParticleSet, RuntimeError};
+pub use particle_set::{PERIOD_PARAM, ParticleSet, RuntimeError};
 pub use scalar::{Scalar, ScalarKind};
 pub use sdf::{SdfPrimitive, SdfScene};
 pub use sdf_grid::SdfGrid;

@@ -57,7 +57,14 @@ pub struct ParticleSet {
     /// One scratch column per element type for [`ParticleSet::gather_all`], allocated on
     /// first use and reused.
     scratch: Vec<(ElemType, BufferId)>,
+    /// Values bound to every launch over this set whose kernel has a `Param` of that name
+    /// and the launch gives none (see [`ParticleSet::set_param`]).
+    params: Vec<(String, ParamValue)>,
 }
+
+/// The set parameter holding the periodic box: the period along each axis, 0 where the axis
+/// is not periodic (the DSL's `min_image(r, period)`). Every set has it, zero by default.
+pub const PERIOD_PARAM: &str = "period";
 
 impl ParticleSet {
     /// Allocate every field of `plan` (and nothing else) for `len` particles, zero-filled.
@@ -68,6 +75,7 @@ impl ParticleSet {
             len,
             fields: BTreeMap::new(),
             scratch: Vec::new(),
+            params: vec![(PERIOD_PARAM.to_string(), ParamValue::Vec([0.0; 3]))],
         };
         for (name, ty) in plan.fields() {
             let id = match backend.alloc(ty, len) {
@@ -96,6 +104,28 @@ impl ParticleSet {
 
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+
+    /// Bind `value` to the `Param` named `name` of every later launch over this set that does
+    /// not bind it itself (the periodic box [`PERIOD_PARAM`], for one).
+    pub fn set_param(&mut self, name: &str, value: ParamValue) {
+        match self.params.iter_mut().find(|(n, _)| n == name) {
+            Some(slot) => slot.1 = value,
+            None => self.params.push((name.to_string(), value)),
+        }
+    }
+
+    /// The set's own value of the parameter `name`, if it has one.
+    pub fn param(&self, name: &str) -> Option<ParamValue> {
+        self.params.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+
+    /// The periodic box: the period per axis, 0 for an axis that is not periodic.
+    pub fn period(&self) -> [f64; 3] {
+        match self.param(PERIOD_PARAM) {
+            Some(ParamValue::Vec(p)) => p,
+            _ => [0.0; 3],
+        }
     }
 
     pub fn buffer(&self, name: &str) -> Option<BufferId> {

@@ -52,6 +52,19 @@ impl<S: Scalar, const D: usize> SVec<S, D> {
         let l = self.length();
         if l > S::ZERO { self / l } else { Self::zero() }
     }
+    /// The periodic minimum image of the difference `self` (the DSL's `min_image`, same on
+    /// GPU): along every axis with `period[k] > 0`, `r - period round(r / period)` (halves
+    /// rounded up); other axes unchanged.
+    #[inline(always)]
+    pub fn min_image(self, period: Self) -> Self {
+        let mut out = self.0;
+        for (r, p) in out.iter_mut().zip(period.0) {
+            if p > S::ZERO {
+                *r = *r - p * (*r / p + S::from_f64(0.5)).floor();
+            }
+        }
+        SVec(out)
+    }
     /// Component `k`; 0 for `k >= D` (the DSL's `component`, same on GPU).
     #[inline(always)]
     pub fn component(self, k: u32) -> S {

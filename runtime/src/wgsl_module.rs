@@ -149,6 +149,7 @@ pub fn prelude(dim: u32) -> String {
          fn vec_zero() -> Vec {{ return Vec(0.0); }}\n\
          fn length_squared(v: Vec) -> f32 {{ return dot(v, v); }}\n\
          fn normalize_safe(v: Vec) -> Vec {{ let l = length(v); if (l > 0.0) {{ return v / l; }} return vec_zero(); }}\n\
+         fn min_image(r: Vec, period: Vec) -> Vec {{ return select(r, r - period * floor(r / period + 0.5), period > Vec(0.0)); }}\n\
          fn component(v: Vec, k: u32) -> f32 {{ if (k < DIM) {{ return v[k]; }} return 0.0; }}\n"
     )
 }

@@ -17,12 +17,13 @@ pub fn dfsph_factor(
     h: Field<Real>,
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
+    period: Param<Vec>,
     alpha: Out<Real>,
 ) {
     let mut gf = vec_zero();
     let mut squares = 0.0;
     for j in neighbors() {
-        let g = m[j] * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        let g = m[j] * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
         gf += g;
         squares += m[i] / m[j] * dot(g, g);
     }
@@ -47,13 +48,14 @@ pub fn dfsph_density_pressure(
     boundary_gradient: Field<Vec>,
     rho0: Param<Real>,
     dt: Param<Real>,
+    period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     for j in neighbors() {
-        rate += m[j] * dot(v[i] - v[j], grad_w(x[i] - x[j], 0.5 * (h[i] + h[j])));
+        rate += m[j] * dot(v[i] - v[j], grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j])));
     }
     let e = max(rho[i] + dt * rate - rho0, 0.0);
     deviation[i] = e / rho0;
@@ -78,6 +80,7 @@ pub fn dfsph_divergence_pressure(
     rho0: Param<Real>,
     dt: Param<Real>,
     min_neighbors: Param<u32>,
+    period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
@@ -85,7 +88,7 @@ pub fn dfsph_divergence_pressure(
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
     for j in neighbors() {
-        let r = x[i] - x[j];
+        let r = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
         rate += m[j] * dot(v[i] - v[j], grad_w(r, hij));
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many
@@ -128,12 +131,13 @@ pub fn pressure_velocity_update(
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
     dt: Param<Real>,
+    period: Param<Vec>,
     v: InOut<Vec>,
 ) {
     let own = dp_rho2[i];
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + dp_rho2[j]) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + dp_rho2[j]) * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
     }
     v[i] -= dt * acc;
 }

@@ -6,10 +6,17 @@ use adasph_runtime::kernel;
 /// rho_i = sum_j m_j W_ij + rho_b,i: the fluid sum with the boundary model's contribution
 /// `boundary_density` (Akinci et al. 2012 eq. 4; Winchenbach et al. 2020 for SDF walls).
 #[kernel]
-pub fn fluid_density(x: Field<Vec>, m: Field<Real>, h: Field<Real>, boundary_density: Field<Real>, rho: Out<Real>) {
+pub fn fluid_density(
+    x: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    boundary_density: Field<Real>,
+    period: Param<Vec>,
+    rho: Out<Real>,
+) {
     let mut sum = boundary_density[i];
     for j in neighbors() {
-        sum += m[j] * w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        sum += m[j] * w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
     }
     rho[i] = sum;
 }
@@ -31,11 +38,12 @@ pub fn xsph_viscosity(
     rho: Field<Real>,
     coefficient: Param<Real>,
     dt: Param<Real>,
+    period: Param<Vec>,
     a: InOut<Vec>,
 ) {
     let mut sum = vec_zero();
     for j in neighbors() {
-        sum += (m[j] / rho[j]) * w(x[i] - x[j], 0.5 * (h[i] + h[j])) * (v[j] - v[i]);
+        sum += (m[j] / rho[j]) * w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j])) * (v[j] - v[i]);
     }
     a[i] += (coefficient / dt) * sum;
 }
@@ -52,11 +60,12 @@ pub fn artificial_viscosity(
     rho: Field<Real>,
     alpha: Param<Real>,
     speed_of_sound: Param<Real>,
+    period: Param<Vec>,
     a: InOut<Vec>,
 ) {
     let mut acc = vec_zero();
     for j in neighbors() {
-        let xij = x[i] - x[j];
+        let xij = min_image(x[i] - x[j], period);
         let vij = v[i] - v[j];
         let approach = dot(vij, xij);
         if approach < 0.0 {
@@ -70,8 +79,10 @@ pub fn artificial_viscosity(
 }
 
 /// Laplacian viscosity of Morris et al. 1997 (eq. 8), nu the kinematic viscosity:
-/// a_i += sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + 0.01 h^2) v_ij,
-/// with mu = rho nu (so (mu_i + mu_j) / (rho_i rho_j) = nu (1/rho_j + 1/rho_i)).
+/// a_i += sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + eta^2) v_ij,
+/// with mu = rho nu (so (mu_i + mu_j) / (rho_i rho_j) = nu (1/rho_j + 1/rho_i)) and Morris's
+/// eta^2 = 0.01 l^2 of his smoothing length l = h_ij / 2 (our h is the support radius): with
+/// 0.01 h_ij^2 the operator gives 0.96 of the Laplacian on a lattice (cubic spline, h = 2 dx).
 #[kernel]
 pub fn laplacian_viscosity(
     x: Field<Vec>,
@@ -80,14 +91,15 @@ pub fn laplacian_viscosity(
     h: Field<Real>,
     rho: Field<Real>,
     nu: Param<Real>,
+    period: Param<Vec>,
     a: InOut<Vec>,
 ) {
     let mut acc = vec_zero();
     for j in neighbors() {
-        let xij = x[i] - x[j];
+        let xij = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
         let grad = grad_w(xij, hij);
-        let factor = nu * (1.0 / rho[i] + 1.0 / rho[j]) * dot(xij, grad) / (dot(xij, xij) + 0.01 * hij * hij);
+        let factor = nu * (1.0 / rho[i] + 1.0 / rho[j]) * dot(xij, grad) / (dot(xij, xij) + 0.0025 * hij * hij);
         acc += m[j] * factor * (v[i] - v[j]);
     }
     a[i] += acc;
@@ -103,6 +115,15 @@ pub fn advance_velocity(a: Field<Vec>, dt: Param<Real>, v: InOut<Vec>) {
 #[kernel]
 pub fn advance_position(v: Field<Vec>, dt: Param<Real>, x: InOut<Vec>) {
     x[i] += dt * v[i];
+}
+
+/// Periodic axes: x_i moved by whole periods into [lo, hi) (`domain_center` = (lo + hi) / 2).
+/// Written as x + (image - offset) so that a non-periodic axis, whose image is the offset
+/// itself, keeps x bit for bit.
+#[kernel]
+pub fn wrap_positions(domain_center: Param<Vec>, period: Param<Vec>, x: InOut<Vec>) {
+    let offset = x[i] - domain_center;
+    x[i] += min_image(offset, period) - offset;
 }
 
 /// The largest speed (for the CFL condition and the blow-up check).

@@ -24,6 +24,7 @@ pub fn iisph_predict_advection(
     beta: Param<Real>,
     dt: Param<Real>,
     warm_start: Param<Real>,
+    period: Param<Vec>,
     d_ii: Out<Vec>,
     a_ii: Out<Real>,
     rho_adv: Out<Real>,
@@ -34,7 +35,7 @@ pub fn iisph_predict_advection(
     let mut squares = 0.0;
     let mut rate = dot(v[i], gb);
     for j in neighbors() {
-        let gw = grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        let gw = grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
         gf += m[j] * gw;
         squares += m[j] * dot(gw, gw);
         rate += m[j] * dot(v[i] - v[j], gw);
@@ -58,12 +59,13 @@ pub fn iisph_dij_pj(
     rho: Field<Real>,
     p: Field<Real>,
     dt: Param<Real>,
+    period: Param<Vec>,
     dij_pj: Out<Vec>,
     p_l: Out<Real>,
 ) {
     let mut sum = vec_zero();
     for j in neighbors() {
-        sum += m[j] * p[j] / (rho[j] * rho[j]) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        sum += m[j] * p[j] / (rho[j] * rho[j]) * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
     }
     dij_pj[i] = -dt * dt * sum;
     p_l[i] = p[i];
@@ -91,6 +93,7 @@ pub fn iisph_pressure_iteration(
     rho0: Param<Real>,
     dt: Param<Real>,
     omega: Param<Real>,
+    period: Param<Vec>,
     p: Out<Real>,
     deviation: Out<Real>,
 ) {
@@ -98,7 +101,7 @@ pub fn iisph_pressure_iteration(
     let dji_pi = dt * dt * m[i] / (rho[i] * rho[i]) * p_l[i];
     let mut r = dot(dij_pj[i], boundary_gradient[i]);
     for j in neighbors() {
-        let gw = grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        let gw = grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
         let others = dij_pj[j] - dji_pi * gw;
         r += m[j] * dot(dij_pj[i] - p_l[j] * d_ii[j] - others, gw);
     }
@@ -122,12 +125,13 @@ pub fn iisph_pressure_velocity(
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
     dt: Param<Real>,
+    period: Param<Vec>,
     v: InOut<Vec>,
 ) {
     let own = p[i] / (rho[i] * rho[i]);
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + p[j] / (rho[j] * rho[j])) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + p[j] / (rho[j] * rho[j])) * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
     }
     v[i] -= dt * acc;
 }

@@ -24,6 +24,7 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         &fluid::laplacian_viscosity,
         &fluid::advance_velocity,
         &fluid::advance_position,
+        &fluid::wrap_positions,
         &fluid::max_speed,
         &fluid::min_support,
         &fluid::kinetic_energy,
@@ -46,6 +47,8 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         &iisph::iisph_pressure_velocity,
         &boundary::particles::boundary_volume,
         &boundary::particles::particle_boundary_terms,
+        &boundary::particles::particle_boundary_friction,
+        &boundary::particles::wall_ghost_velocity,
         &boundary::sdf::sdf_boundary_terms,
         &boundary::sdf::sdf_keep_out,
     ]);

@@ -20,12 +20,13 @@ pub fn pressure_acceleration(
     p: Field<Real>,
     boundary_gradient: Field<Vec>,
     beta: Param<Real>,
+    period: Param<Vec>,
     a: InOut<Vec>,
 ) {
     let own = p[i] / (rho[i] * rho[i]);
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + p[j] / (rho[j] * rho[j])) * grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + p[j] / (rho[j] * rho[j])) * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
     }
     a[i] -= acc;
 }

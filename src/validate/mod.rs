@@ -9,13 +9,16 @@
 //! cases that miss a target. A new case is one file with a `pub const CASE` added to
 //! [`CASES`].
 
+mod channel_startup;
 mod convergence;
 mod dam_break_front;
 mod hydrostatic;
+mod lid_driven_cavity;
 mod plot;
 mod refs;
 mod report;
 mod snapshot;
+mod taylor_green;
 mod wall_pressure;
 
 pub use convergence::observed_order;
@@ -169,13 +172,17 @@ pub struct Case {
     pub run: fn(&CaseInput) -> Result<CaseRun, ValidateError>,
 }
 
-/// Every case, in the order they run. Taylor-Green, Poiseuille, Couette and the lid-driven
-/// cavity need periodic boundaries and moving walls first.
+/// Every case, in the order they run.
 pub const CASES: &[&Case] = &[
     &hydrostatic::CASE_2D,
     &hydrostatic::CASE_3D,
     &dam_break_front::CASE,
     &wall_pressure::CASE,
+    &taylor_green::CASE,
+    &channel_startup::POISEUILLE,
+    &channel_startup::COUETTE,
+    &lid_driven_cavity::CASE_RE100,
+    &lid_driven_cavity::CASE_RE1000,
 ];
 
 /// The case named `name`.

@@ -15,6 +15,8 @@ pub struct Snapshot {
     pub p: Vec<f64>,
     /// The volume m / rho.
     pub volume: Vec<f64>,
+    /// `dim` velocity components per particle (empty unless asked for).
+    pub v: Vec<f64>,
 }
 
 fn real(sim: &mut Simulation, name: &str) -> Result<Vec<f64>, SimulationError> {
@@ -33,6 +35,20 @@ impl Snapshot {
             x: real(sim, "x")?,
             p: Vec::new(),
             volume: Vec::new(),
+            v: Vec::new(),
+        })
+    }
+
+    /// Positions, velocities and volumes (no pressure download).
+    pub fn with_velocity(sim: &mut Simulation) -> Result<Snapshot, SimulationError> {
+        let m = real(sim, "m")?;
+        let rho = real(sim, "rho")?;
+        Ok(Snapshot {
+            dim: sim.scene().dimension as usize,
+            x: real(sim, "x")?,
+            p: Vec::new(),
+            volume: m.iter().zip(&rho).map(|(m, r)| m / r).collect(),
+            v: real(sim, "v")?,
         })
     }
 
@@ -44,6 +60,7 @@ impl Snapshot {
             x: real(sim, "x")?,
             p: sim.pressure()?,
             volume: m.iter().zip(&rho).map(|(m, r)| m / r).collect(),
+            v: Vec::new(),
         })
     }
 
@@ -63,7 +80,19 @@ impl Snapshot {
     /// gauge; normalised, so a probe on a wall averages the fluid beside it); 0 where no
     /// particle is within the support `h`.
     pub fn shepard_pressure(&self, kind: SphKernelKind, h: f64, probe: [f64; 3]) -> f64 {
-        let (mut num, mut den) = (0.0, 0.0);
+        self.shepard(kind, h, probe, |k| [self.p[k], 0.0, 0.0])[0]
+    }
+
+    /// The Shepard-interpolated velocity at `probe` (as [`Self::shepard_pressure`]).
+    pub fn shepard_velocity(&self, kind: SphKernelKind, h: f64, probe: [f64; 3]) -> [f64; 3] {
+        let d = self.dim;
+        self.shepard(kind, h, probe, |k| {
+            std::array::from_fn(|a| if a < d { self.v[k * d + a] } else { 0.0 })
+        })
+    }
+
+    fn shepard(&self, kind: SphKernelKind, h: f64, probe: [f64; 3], value: impl Fn(usize) -> [f64; 3]) -> [f64; 3] {
+        let (mut num, mut den) = ([0.0; 3], 0.0);
         for k in 0..self.len() {
             let x = self.position(k);
             let w = if self.dim == 2 {
@@ -72,11 +101,35 @@ impl Snapshot {
                 w_of::<f64, 3>(kind, SVec([probe[0] - x[0], probe[1] - x[1], probe[2] - x[2]]), h)
             };
             if w > 0.0 {
-                num += self.volume[k] * w * self.p[k];
+                let f = value(k);
+                for a in 0..3 {
+                    num[a] += self.volume[k] * w * f[a];
+                }
                 den += self.volume[k] * w;
             }
         }
-        if den > 0.0 { num / den } else { 0.0 }
+        if den > 0.0 { num.map(|n| n / den) } else { [0.0; 3] }
+    }
+
+    /// The mean of velocity component `component` over the particles of each row of a
+    /// lattice: row r holds the particles with `origin + r spacing <= x[axis] < origin +
+    /// (r + 1) spacing`, `rows` rows. Returns (row centre, mean) for the rows that hold any.
+    pub fn row_means(&self, axis: usize, component: usize, origin: f64, spacing: f64, rows: usize) -> Vec<(f64, f64)> {
+        let d = self.dim;
+        let mut sum = vec![(0.0, 0usize); rows];
+        for k in 0..self.len() {
+            let r = ((self.x[k * d + axis] - origin) / spacing).floor();
+            if r >= 0.0 && (r as usize) < rows {
+                let slot = &mut sum[r as usize];
+                slot.0 += self.v[k * d + component];
+                slot.1 += 1;
+            }
+        }
+        sum.iter()
+            .enumerate()
+            .filter(|(_, s)| s.1 > 0)
+            .map(|(r, s)| (origin + (r as f64 + 0.5) * spacing, s.0 / s.1 as f64))
+            .collect()
     }
 
     /// For every particle, the number of other particles closer than `radius`.
@@ -117,6 +170,7 @@ mod tests {
             dim: 2,
             p: (0..len).map(|k| x[2 * k + 1] * 10.0).collect(),
             volume: vec![dx * dx; len],
+            v: (0..len).flat_map(|k| [x[2 * k + 1], -x[2 * k]]).collect(),
             x,
         }
     }
@@ -126,6 +180,19 @@ mod tests {
         let s = lattice(20, 0.01);
         let p = s.shepard_pressure(SphKernelKind::WendlandC4, 0.03, [0.1, 0.1, 0.0]);
         assert!((p - 1.0).abs() < 1e-9, "{p}");
+    }
+
+    #[test]
+    fn shepard_velocity_and_row_means_reproduce_a_linear_field() {
+        let s = lattice(20, 0.01);
+        let v = s.shepard_velocity(SphKernelKind::WendlandC4, 0.03, [0.1, 0.05, 0.0]);
+        assert!((v[0] - 0.05).abs() < 1e-9 && (v[1] + 0.1).abs() < 1e-9, "{v:?}");
+        // Rows along y: u = y at the row centres.
+        let rows = s.row_means(1, 0, 0.0, 0.01, 20);
+        assert_eq!(rows.len(), 20);
+        for (y, u) in rows {
+            assert!((u - y).abs() < 1e-12, "row at {y}: {u}");
+        }
     }
 
     #[test]

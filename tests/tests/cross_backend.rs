@@ -22,7 +22,7 @@ use adasph_runtime::{
     Backend, BackendSelector, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParamKind,
     ParamMeta, ParamValue, ParticleSet, SdfPrimitive, SdfScene, SphKernelKind, kernel,
 };
-use adasph_solvers::boundary::{BoundaryModel, ParticleBoundary};
+use adasph_solvers::boundary::{BoundaryModel, ParticleBoundary, WallOptions};
 use adasph_solvers::density::density;
 use adasph_solvers::neighbors::cell_structure::{EMPTY_BUCKET, hash_cells, mark_runs, write_buckets, write_cells};
 use adasph_solvers::neighbors::grid::{cell_keys, max_support};
@@ -295,7 +295,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     let keys = alloc_u32(backend, n);
     KernelLaunch::new(&cell_keys, &set)
         .vec("origin", grid.origin)
-        .real("cell_size", grid.cell_size)
+        .vec("cell_size", grid.cell_extent)
         .vec("grid_max", grid.grid_max)
         .buffer("key", keys)
         .run(backend)
@@ -440,8 +440,9 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         .buffer("cell_by_hash", by_hash)
         .buffer("bucket_begin", buckets)
         .vec("origin", grid.origin)
-        .real("cell_size", grid.cell_size)
+        .vec("cell_size", grid.cell_extent)
         .vec("grid_max", grid.grid_max)
+        .u32("wrap", grid.wrap_mask())
         .u32("shift", shift)
         .u32("cells", cells as u32)
         .u32("by_cell", 1)
@@ -652,6 +653,165 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
         fluid.free(backend);
         wall.release(backend);
     }
+    out
+});
+
+cross_backend!(no_slip_wall_friction_from_cells, |backend: &mut dyn Backend,
+                                                  dim|
+ -> Outputs {
+    // A tank of boundary particles moving at a prescribed velocity around random fluid
+    // particles with random velocities: the ghost velocities (`wall_ghost_velocity`, the
+    // fluid's Shepard average mirrored about the wall velocity) and the friction
+    // (`particle_boundary_friction`) equal, on every backend, the host's brute-force sums
+    // over every pair within h.
+    let mut out = Outputs::new();
+    let sel = backend.selector();
+    let tank = SdfPrimitive::Box {
+        center: [0.5; 3],
+        half_extents: [0.5; 3],
+        inverted: true,
+    };
+    let wall_velocity = [0.3, -0.2, 0.1];
+    let h_wall = 0.1;
+    let (nu, rho0) = (0.01, RHO0);
+    let p = random_exact_particles(dim, 1200, 0.0625, h_wall, 82);
+    let n = p.len();
+    let d = dim as usize;
+    let mut rng = Rng::new(83);
+    let v: Vec<f64> = (0..n * d).map(|_| 2.0 * rng.unit() - 1.0).collect();
+    let rho: Vec<f64> = (0..n).map(|_| 900.0 + 200.0 * rng.unit()).collect();
+    let options = WallOptions {
+        friction: true,
+        primitive_velocities: vec![wall_velocity],
+        ..WallOptions::default()
+    };
+    let sph = SphKernelKind::CubicSpline;
+    backend.set_sph_kernel(sph);
+    let mut wall = ParticleBoundary::with_options(
+        backend,
+        std::slice::from_ref(&tank),
+        &[],
+        dim,
+        [0.0; 3],
+        [1.0; 3],
+        0.05,
+        h_wall,
+        rho0,
+        &options,
+    )
+    .unwrap();
+    let mut fluid = make_set(
+        backend,
+        "fluid",
+        &[
+            ("x", HostData::Vec(p.x.clone())),
+            ("h", HostData::Real(p.h.clone())),
+            ("v", HostData::Vec(v)),
+            ("rho", HostData::Real(rho)),
+            ("a", HostData::Vec(vec![0.0; n * d])),
+            ("boundary_density", HostData::Real(vec![0.0; n])),
+            ("boundary_gradient", HostData::Vec(vec![0.0; n * d])),
+        ],
+    );
+    let mut search = NeighborSearch::new(dim, [-0.5; 3], [1.5; 3]);
+    search.update(backend, &mut fluid).unwrap();
+    wall.update(backend, &fluid).unwrap();
+    wall.add_friction(backend, &fluid, search.cells(), nu, rho0).unwrap();
+    let real = |set: &ParticleSet, backend: &mut dyn Backend, f: &str| {
+        set.download(backend, f).unwrap().as_real().unwrap().to_vec()
+    };
+    let (fx, fh, fv, frho) = (
+        real(&fluid, backend, "x"),
+        real(&fluid, backend, "h"),
+        real(&fluid, backend, "v"),
+        real(&fluid, backend, "rho"),
+    );
+    let a = real(&fluid, backend, "a");
+    let (bx, bh, psi) = (
+        real(wall.set(), backend, "x"),
+        real(wall.set(), backend, "h"),
+        real(wall.set(), backend, "psi"),
+    );
+    let ghost = real(wall.set(), backend, "v_ghost");
+    let dist = |xa: &[f64], xb: &[f64]| -> (Vec<f64>, f64) {
+        let r: Vec<f64> = (0..d).map(|k| xa[k] - xb[k]).collect();
+        let len = r.iter().map(|c| c * c).sum::<f64>().sqrt();
+        (r, len)
+    };
+    // Ghost velocities, brute force.
+    let nb = bh.len();
+    let mut want_ghost = vec![0.0; nb * d];
+    let mut seen = 0;
+    for b in 0..nb {
+        let (mut num, mut den) = (vec![0.0; d], 0.0);
+        for f in 0..n {
+            let (_, len) = dist(&bx[b * d..(b + 1) * d], &fx[f * d..(f + 1) * d]);
+            let w = reference_w(sph, dim, len, 0.5 * (bh[b] + fh[f]));
+            den += w;
+            for k in 0..d {
+                num[k] += w * fv[f * d + k];
+            }
+        }
+        seen += (den > 0.0) as usize;
+        for k in 0..d {
+            want_ghost[b * d + k] = if den > 0.0 {
+                2.0 * wall_velocity[k] - num[k] / den
+            } else {
+                wall_velocity[k]
+            };
+            let tol = Tolerance { rel: 0.0, abs: 1e-4 };
+            assert!(
+                tol.allows(ghost[b * d + k], want_ghost[b * d + k]),
+                "{sel}: ghost velocity of boundary particle {b}, axis {k}: {} vs {}",
+                ghost[b * d + k],
+                want_ghost[b * d + k]
+            );
+        }
+    }
+    assert!(
+        seen > nb / 10,
+        "{sel}: only {seen} of {nb} boundary particles see fluid"
+    );
+    // Friction, brute force (from the ghost velocities the backend computed).
+    let mut near = 0;
+    for i in 0..n {
+        let (mut acc, mut scale) = (vec![0.0; d], 0.0);
+        for b in 0..nb {
+            let (_, len) = dist(&fx[i * d..(i + 1) * d], &bx[b * d..(b + 1) * d]);
+            let hib = 0.5 * (fh[i] + bh[b]);
+            let g = reference_grad_w_over_r(sph, dim, len, hib);
+            let factor = psi[b] * nu * (1.0 / frho[i] + 1.0 / rho0) * g * len * len / (len * len + 0.0025 * hib * hib);
+            for k in 0..d {
+                let term = factor * (fv[i * d + k] - ghost[b * d + k]);
+                acc[k] += term;
+                scale += term.abs();
+            }
+        }
+        near += (scale > 0.0) as usize;
+        // f32: the factor's 1 / rho and the near-cancelling sum over the wall lose a few
+        // digits (2.5e-4 of the sum of magnitudes seen).
+        let relative = if sel == BackendSelector::CpuF64 { 1e-9 } else { 2e-3 };
+        let tol = Tolerance {
+            rel: 0.0,
+            abs: relative * scale + 1e-12,
+        };
+        for k in 0..d {
+            assert!(
+                tol.allows(a[i * d + k], acc[k]),
+                "{sel}: friction of {i}, axis {k}: {} vs {}",
+                a[i * d + k],
+                acc[k]
+            );
+        }
+    }
+    assert!(near > n / 10, "{sel}: only {near} fluid particles near the wall");
+    let (f, g) = sweep_bounds(&ghost);
+    out.real_with("v_ghost".to_string(), &ghost, f, g);
+    let (f, g) = sweep_bounds(&a);
+    out.real_with("friction".to_string(), &a, f, g);
+    search.release(backend);
+    fluid.free(backend);
+    wall.release(backend);
     out
 });
 
@@ -926,6 +1086,8 @@ const DEDICATED: &[(&str, &str)] = &[
     ("neighbor_pass", "cell_structure_kernels"),
     ("compact_neighbors", "cell_structure_kernels"),
     ("particle_boundary_terms", "particle_boundary_terms_from_cells"),
+    ("particle_boundary_friction", "no_slip_wall_friction_from_cells"),
+    ("wall_ghost_velocity", "no_slip_wall_friction_from_cells"),
 ];
 
 /// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or

@@ -301,26 +301,28 @@ fn reflected_bindings_and_uniform_layout_match_the_runtime() {
 
 #[test]
 fn uniform_layout_of_vec_and_real_params_in_3d() {
-    // neighbor_cells: n: u32, origin: Vec, cell_size: Real, grid_max: Vec, shift, cells,
-    // by_cell: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `cell_size` packs into
-    // the last 4 bytes of `origin`'s 16 and `grid_max` starts at the next 16.
+    // neighbor_cells: n: u32, origin: Vec, cell_size: Vec, grid_max: Vec, wrap, shift,
+    // cells, by_cell: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `wrap` packs into
+    // the last 4 bytes of `grid_max`'s 16 and `shift` starts at the next 16.
     let k = kernel_named("neighbor_cells");
     let offsets = |dim| -> Vec<u32> { uniform_layout(k, dim).members.iter().map(|m| m.offset).collect() };
-    assert_eq!(offsets(3), vec![0, 16, 28, 32, 44, 48, 52]);
-    assert_eq!(uniform_layout(k, 3).size, 64);
-    assert_eq!(offsets(2), vec![0, 8, 16, 24, 32, 36, 40]);
+    assert_eq!(offsets(3), vec![0, 16, 32, 48, 60, 64, 68, 72]);
+    assert_eq!(uniform_layout(k, 3).size, 80);
+    assert_eq!(offsets(2), vec![0, 8, 16, 24, 32, 36, 40, 44]);
     assert_eq!(uniform_layout(k, 2).size, 48);
     check_reflection(k, 3);
     check_reflection(k, 2);
-    // cell_keys: n, origin: Vec, cell_size: Real, grid_max: Vec.
-    let k = kernel_named("cell_keys");
+    // particle_boundary_friction: cells: u32, nu: Real, rho0: Real, period: Vec. The vec3
+    // is 16-aligned: it starts at 16 after three 4-byte members.
+    let k = kernel_named("particle_boundary_friction");
     assert_eq!(
         uniform_layout(k, 3)
             .members
             .iter()
             .map(|m| m.offset)
             .collect::<Vec<_>>(),
-        vec![0, 16, 28, 32]
+        vec![0, 4, 8, 12, 16]
     );
-    assert_eq!(uniform_layout(k, 3).size, 48);
+    assert_eq!(uniform_layout(k, 3).size, 32);
+    check_reflection(k, 3);
 }

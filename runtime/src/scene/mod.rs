@@ -55,6 +55,11 @@ pub struct Scene {
     pub dimension: u32,
     /// The simulation domain: a particle outside it has escaped.
     pub domain: Aabb,
+    /// The axes along which the domain is periodic (JSON `domain.periodic`, one flag per
+    /// axis, default none): a particle leaving at `max` re-enters at `min`, and neighbours
+    /// are found across the two ends. A periodic length must be a whole number of particle
+    /// spacings and at least 3 support radii.
+    pub periodic: [bool; 3],
     /// The lattice spacing of the initial sampling (JSON `particle_spacing`, or
     /// `particle_radius` = half of it).
     pub particle_spacing: f64,
@@ -106,6 +111,11 @@ pub enum Sampling {
 pub struct BoundarySpec {
     pub method: BoundaryMethod,
     pub shapes: Vec<Shape>,
+    /// The prescribed surface velocity of each shape, in the order of `shapes` (JSON
+    /// `velocity` inside the shape, default 0). The geometry stays where it is: the velocity
+    /// is the wall's tangential motion (a cavity lid, a Couette plate), seen by the fluid
+    /// through wall friction (`viscosity.walls = "no_slip"`).
+    pub velocities: Vec<[f64; 3]>,
 }
 
 /// How boundaries act on the fluid.
@@ -284,6 +294,8 @@ pub struct ViscositySpec {
     pub kind: ViscosityKind,
     /// The model's coefficient (0.01).
     pub coefficient: f64,
+    /// Friction at walls (default `slip`: the walls act by pressure only).
+    pub walls: WallFriction,
 }
 
 impl Default for ViscositySpec {
@@ -291,8 +303,21 @@ impl Default for ViscositySpec {
         ViscositySpec {
             kind: ViscosityKind::Xsph,
             coefficient: 0.01,
+            walls: WallFriction::Slip,
         }
     }
+}
+
+/// How the walls act on the fluid's tangential motion.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WallFriction {
+    /// Free slip: only the wall pressure acts.
+    #[default]
+    Slip,
+    /// No slip: the Laplacian viscosity extends over the boundary particles, with each
+    /// wall's velocity (particle boundaries, `viscosity.kind = "laplacian"`).
+    NoSlip,
 }
 
 /// Time stepping; `end` is required.

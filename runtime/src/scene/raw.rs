@@ -47,10 +47,14 @@ fn default_support_factor() -> f64 {
 }
 
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields, expecting = "an object with `min` and `max`")]
+#[serde(
+    deny_unknown_fields,
+    expecting = "an object with `min`, `max` and optionally `periodic`"
+)]
 struct RawAabb {
     min: Vec<f64>,
     max: Vec<f64>,
+    periodic: Option<Vec<bool>>,
 }
 
 #[derive(Clone, Copy, Default, Deserialize)]
@@ -94,16 +98,19 @@ enum RawShape {
         max: Vec<f64>,
         #[serde(default)]
         inverted: bool,
+        velocity: Option<Vec<f64>>,
     },
     Sphere {
         center: Vec<f64>,
         radius: f64,
         #[serde(default)]
         inverted: bool,
+        velocity: Option<Vec<f64>>,
     },
     Plane {
         point: Vec<f64>,
         normal: Vec<f64>,
+        velocity: Option<Vec<f64>>,
     },
     Cylinder {
         center: Vec<f64>,
@@ -112,11 +119,13 @@ enum RawShape {
         half_length: f64,
         #[serde(default)]
         inverted: bool,
+        velocity: Option<Vec<f64>>,
     },
     Mesh {
         obj: PathBuf,
         #[serde(default)]
         inverted: bool,
+        velocity: Option<Vec<f64>>,
     },
 }
 
@@ -319,6 +328,19 @@ fn convert(raw: RawScene, file: &str, base_dir: &Path) -> Result<Scene, SceneErr
         min: vec3(&raw.domain.min, dim, file, "domain.min")?,
         max: vec3(&raw.domain.max, dim, file, "domain.max")?,
     };
+    let mut periodic = [false; 3];
+    if let Some(p) = &raw.domain.periodic {
+        if p.len() != dim as usize {
+            let cells: Vec<&str> = p.iter().map(|b| if *b { "true" } else { "false" }).collect();
+            return Err(SceneError::new(
+                file,
+                "domain.periodic",
+                format!("[{}]", cells.join(", ")),
+                format!("give one flag per axis: {dim} booleans"),
+            ));
+        }
+        periodic[..p.len()].copy_from_slice(p);
+    }
     let particle_spacing = match (raw.particle_spacing, raw.particle_radius) {
         (Some(s), None) => s,
         (None, Some(r)) => {
@@ -367,49 +389,87 @@ fn convert(raw: RawScene, file: &str, base_dir: &Path) -> Result<Scene, SceneErr
         });
     }
     let mut shapes = Vec::with_capacity(raw.boundary.shapes.len());
+    let mut velocities = Vec::with_capacity(raw.boundary.shapes.len());
     for (i, s) in raw.boundary.shapes.into_iter().enumerate() {
         let key = |kind: &str, field: &str| format!("boundary.shapes[{i}].{kind}.{field}");
-        shapes.push(match s {
-            RawShape::Box { min, max, inverted } => Shape::Box {
-                min: vec3(&min, dim, file, &key("box", "min"))?,
-                max: vec3(&max, dim, file, &key("box", "max"))?,
+        let velocity = |v: &Option<Vec<f64>>, kind: &str| match v {
+            Some(v) => vec3(v, dim, file, &key(kind, "velocity")),
+            None => Ok([0.0; 3]),
+        };
+        let (shape, v) = match s {
+            RawShape::Box {
+                min,
+                max,
                 inverted,
-            },
+                velocity: v,
+            } => (
+                Shape::Box {
+                    min: vec3(&min, dim, file, &key("box", "min"))?,
+                    max: vec3(&max, dim, file, &key("box", "max"))?,
+                    inverted,
+                },
+                velocity(&v, "box")?,
+            ),
             RawShape::Sphere {
                 center,
                 radius,
                 inverted,
-            } => Shape::Sphere {
-                center: vec3(&center, dim, file, &key("sphere", "center"))?,
-                radius,
-                inverted,
-            },
-            RawShape::Plane { point, normal } => Shape::Plane {
-                point: vec3(&point, dim, file, &key("plane", "point"))?,
-                normal: vec3(&normal, dim, file, &key("plane", "normal"))?,
-            },
+                velocity: v,
+            } => (
+                Shape::Sphere {
+                    center: vec3(&center, dim, file, &key("sphere", "center"))?,
+                    radius,
+                    inverted,
+                },
+                velocity(&v, "sphere")?,
+            ),
+            RawShape::Plane {
+                point,
+                normal,
+                velocity: v,
+            } => (
+                Shape::Plane {
+                    point: vec3(&point, dim, file, &key("plane", "point"))?,
+                    normal: vec3(&normal, dim, file, &key("plane", "normal"))?,
+                },
+                velocity(&v, "plane")?,
+            ),
             RawShape::Cylinder {
                 center,
                 axis,
                 radius,
                 half_length,
                 inverted,
-            } => Shape::Cylinder {
-                center: vec3(&center, dim, file, &key("cylinder", "center"))?,
-                axis: vec3(&axis, dim, file, &key("cylinder", "axis"))?,
-                radius,
-                half_length,
+                velocity: v,
+            } => (
+                Shape::Cylinder {
+                    center: vec3(&center, dim, file, &key("cylinder", "center"))?,
+                    axis: vec3(&axis, dim, file, &key("cylinder", "axis"))?,
+                    radius,
+                    half_length,
+                    inverted,
+                },
+                velocity(&v, "cylinder")?,
+            ),
+            RawShape::Mesh {
+                obj,
                 inverted,
-            },
-            RawShape::Mesh { obj, inverted } => Shape::Mesh {
-                obj: base_dir.join(obj),
-                inverted,
-            },
-        });
+                velocity: v,
+            } => (
+                Shape::Mesh {
+                    obj: base_dir.join(obj),
+                    inverted,
+                },
+                velocity(&v, "mesh")?,
+            ),
+        };
+        shapes.push(shape);
+        velocities.push(v);
     }
     Ok(Scene {
         dimension: dim,
         domain,
+        periodic,
         particle_spacing,
         rest_density: raw.rest_density,
         kernel: match raw.kernel {
@@ -422,6 +482,7 @@ fn convert(raw: RawScene, file: &str, base_dir: &Path) -> Result<Scene, SceneErr
         boundary: BoundarySpec {
             method: raw.boundary.method,
             shapes,
+            velocities,
         },
         solver: raw.solver,
         viscosity: raw.viscosity,

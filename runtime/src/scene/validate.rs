@@ -2,7 +2,7 @@
 
 use super::error::{SceneError, num, vec_text};
 use super::meshes::obj_key;
-use super::{FluidBlock, Scene, Shape};
+use super::{BoundaryMethod, FluidBlock, Scene, Shape, ViscosityKind, WallFriction};
 use crate::mesh::MeshDistance;
 use crate::sdf::SdfPrimitive;
 use crate::svec::SVec;
@@ -150,6 +150,60 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
     c.non_negative("solver.speed_of_sound", s.speed_of_sound)?;
 
     c.non_negative("viscosity.coefficient", scene.viscosity.coefficient)?;
+    let no_slip = scene.viscosity.walls == WallFriction::NoSlip;
+    if no_slip && scene.viscosity.kind != ViscosityKind::Laplacian {
+        return Err(c.err(
+            "viscosity.walls",
+            "\"no_slip\"",
+            "wall friction is the Laplacian viscosity at the walls: set `viscosity.kind` to \"laplacian\"",
+        ));
+    }
+    if no_slip && scene.boundary.method != BoundaryMethod::Particles {
+        return Err(c.err(
+            "viscosity.walls",
+            "\"no_slip\"",
+            "wall friction is implemented for particle boundaries only: set `boundary.method` to \"particles\"",
+        ));
+    }
+
+    // Periodic axes: a whole number of spacings (the lattice continues across the seam) and
+    // at least 3 support radii (3 neighbour cells).
+    for (k, axis) in ["x", "y", "z"].iter().enumerate().take(d) {
+        if !scene.periodic[k] {
+            continue;
+        }
+        let length = scene.domain.max[k] - scene.domain.min[k];
+        let spacings = length / scene.particle_spacing;
+        let flags: Vec<&str> = (0..d)
+            .map(|a| if scene.periodic[a] { "true" } else { "false" })
+            .collect();
+        let value = format!("[{}]", flags.join(", "));
+        if (spacings - spacings.round()).abs() > 1e-6 * spacings.max(1.0) {
+            return Err(c.err(
+                "domain.periodic",
+                value,
+                format!(
+                    "the periodic length along {} ({}) must be a whole number of particle spacings ({} = {} spacings)",
+                    axis,
+                    num(length),
+                    num(scene.particle_spacing),
+                    num(spacings)
+                ),
+            ));
+        }
+        if length < 3.0 * scene.support_radius() {
+            return Err(c.err(
+                "domain.periodic",
+                value,
+                format!(
+                    "the periodic length along {} ({}) must be at least 3 support radii ({})",
+                    axis,
+                    num(length),
+                    num(3.0 * scene.support_radius())
+                ),
+            ));
+        }
+    }
 
     // Time.
     let t = &scene.time;
@@ -182,6 +236,15 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
     // Boundary shapes.
     for (i, shape) in scene.boundary.shapes.iter().enumerate() {
         let key = |field: &str| format!("boundary.shapes[{i}].{}.{field}", shape.kind_name());
+        let velocity = scene.boundary.velocities.get(i).copied().unwrap_or([0.0; 3]);
+        c.finite_vec(&key("velocity"), &velocity)?;
+        if velocity.iter().any(|v| *v != 0.0) && !no_slip {
+            return Err(c.err(
+                key("velocity"),
+                vec_text(&velocity, dim),
+                "a wall velocity acts on the fluid through wall friction: set `viscosity.walls` to \"no_slip\"",
+            ));
+        }
         match shape {
             Shape::Box { min, max, .. } => c.ordered(&key("min"), &key("max"), min, max)?,
             Shape::Sphere { center, radius, .. } => {

@@ -8,7 +8,7 @@ pub mod particles;
 pub mod sampling;
 pub mod sdf;
 
-pub use particles::ParticleBoundary;
+pub use particles::{ParticleBoundary, WallOptions};
 pub use sdf::SdfBoundary;
 
 use adasph_runtime::{Backend, KernelMeta, ParticleSet, RuntimeError};
@@ -37,5 +37,21 @@ pub trait BoundaryModel: Send {
     /// Boundary particles, if the model has any.
     fn particles(&self) -> usize {
         0
+    }
+    /// No-slip walls: add the wall friction (kinematic viscosity `nu`) to the fluid's
+    /// accelerations `a` after [`BoundaryModel::update`] (`fluid_cells`: the fluid's cell
+    /// structure, for the walls' ghost velocities). Only models built with friction
+    /// implement it (scene validation allows it for particle boundaries only).
+    fn add_friction(
+        &mut self,
+        _backend: &mut dyn Backend,
+        _fluid: &ParticleSet,
+        _fluid_cells: &crate::neighbors::CellStructure,
+        _nu: f64,
+        _rho0: f64,
+    ) -> Result<(), RuntimeError> {
+        Err(RuntimeError::Backend(adasph_runtime::BackendError::Unsupported(
+            format!("wall friction with the {} boundary model", self.name()),
+        )))
     }
 }

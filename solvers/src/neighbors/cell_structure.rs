@@ -157,7 +157,7 @@ impl CellStructure {
         }
         KernelLaunch::new(&cell_keys, set)
             .vec("origin", grid.origin)
-            .real("cell_size", grid.cell_size)
+            .vec("cell_size", grid.cell_extent)
             .vec("grid_max", grid.grid_max)
             .buffer("key", keys)
             .run(backend)?;

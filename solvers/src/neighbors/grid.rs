@@ -38,16 +38,17 @@ pub fn morton_key(cx: u32, cy: u32, cz: u32) -> u32 {
 
 /// The cell coordinate of `p` along `axis`, clamped into the grid. Clamping is 1-Lipschitz,
 /// so two points within one cell width stay in the same or adjacent cells: particles outside
-/// the domain keep exact neighbour sets (their cells are merely crowded).
+/// the domain keep exact neighbour sets (their cells are merely crowded). `cell_size` holds
+/// the cell width per axis (a periodic axis tiles its period exactly).
 #[func]
-pub fn cell_coordinate(p: Vec, origin: Vec, cell_size: Real, grid_max: Vec, axis: u32) -> u32 {
-    let c = floor((component(p, axis) - component(origin, axis)) / cell_size);
+pub fn cell_coordinate(p: Vec, origin: Vec, cell_size: Vec, grid_max: Vec, axis: u32) -> u32 {
+    let c = floor((component(p, axis) - component(origin, axis)) / component(cell_size, axis));
     to_u32(clamp(c, 0.0, component(grid_max, axis)))
 }
 
 /// The Morton key of the cell holding each particle.
 #[kernel]
-pub fn cell_keys(x: Field<Vec>, origin: Param<Vec>, cell_size: Param<Real>, grid_max: Param<Vec>, key: Out<u32>) {
+pub fn cell_keys(x: Field<Vec>, origin: Param<Vec>, cell_size: Param<Vec>, grid_max: Param<Vec>, key: Out<u32>) {
     let cx = cell_coordinate(x[i], origin, cell_size, grid_max, 0u32);
     let cy = cell_coordinate(x[i], origin, cell_size, grid_max, 1u32);
     let cz = cell_coordinate(x[i], origin, cell_size, grid_max, 2u32);
@@ -70,15 +71,35 @@ pub fn bits_per_axis(dim: u32) -> u32 {
 pub struct CellGrid {
     pub dim: u32,
     pub origin: [f64; 3],
+    /// The width of the cells of a non-periodic axis (at least the largest support).
     pub cell_size: f64,
+    /// The cell width per axis: `cell_size`, except along a periodic axis, whose period the
+    /// cells tile exactly (a whole number of cells, each at least `cell_size` wide).
+    pub cell_extent: [f64; 3],
     /// The largest cell coordinate per axis (cells per axis - 1); 0 for the unused axis.
     pub grid_max: [f64; 3],
+    /// The period per axis (`hi - lo` of a periodic axis), 0 where the axis is not periodic.
+    pub period: [f64; 3],
 }
 
 impl CellGrid {
     /// The grid for support radii up to `h_max` over `[lo, hi]`. Cells grow beyond `h_max`
     /// when the domain would need more cells per axis than the key holds.
     pub fn new(dim: u32, lo: [f64; 3], hi: [f64; 3], h_max: f64) -> Result<CellGrid, GridError> {
+        Self::periodic(dim, lo, hi, h_max, [false; 3])
+    }
+
+    /// As [`CellGrid::new`], with the axes flagged in `periodic` wrapping around: the cells
+    /// of such an axis tile `[lo, hi)` exactly and the cells at its two ends are neighbours.
+    /// A periodic axis needs at least 3 cells (3 `h_max`): with fewer, the cells on either
+    /// side of a cell would be the same cell and a pair would be listed twice.
+    pub fn periodic(
+        dim: u32,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        h_max: f64,
+        periodic: [bool; 3],
+    ) -> Result<CellGrid, GridError> {
         if !(h_max.is_finite() && h_max > 0.0) {
             return Err(GridError::BadSupport(h_max));
         }
@@ -98,15 +119,34 @@ impl CellGrid {
         let per_axis = (1u64 << bits_per_axis(dim)) as f64;
         let cell_size = h_max.max(extent / per_axis * (1.0 + 1e-6));
         let mut grid_max = [0.0; 3];
+        let mut cell_extent = [cell_size; 3];
+        let mut period = [0.0; 3];
         for k in 0..axes {
-            let cells = ((hi[k] - lo[k]) / cell_size).ceil().clamp(1.0, per_axis);
-            grid_max[k] = cells - 1.0;
+            let length = hi[k] - lo[k];
+            if periodic[k] {
+                let cells = (length / cell_size).floor().min(per_axis);
+                if cells < 3.0 {
+                    return Err(GridError::PeriodTooShort {
+                        axis: k,
+                        period: length,
+                        support: h_max,
+                    });
+                }
+                cell_extent[k] = length / cells;
+                grid_max[k] = cells - 1.0;
+                period[k] = length;
+            } else {
+                let cells = (length / cell_size).ceil().clamp(1.0, per_axis);
+                grid_max[k] = cells - 1.0;
+            }
         }
         Ok(CellGrid {
             dim,
             origin: lo,
             cell_size,
+            cell_extent,
             grid_max,
+            period,
         })
     }
 
@@ -115,11 +155,16 @@ impl CellGrid {
         bits_per_axis(self.dim) * self.dim
     }
 
+    /// The axes that wrap around, one bit each (bit k: axis k), for `neighbor_cells`.
+    pub fn wrap_mask(&self) -> u32 {
+        (0..3).filter(|&k| self.period[k] > 0.0).map(|k| 1u32 << k).sum()
+    }
+
     /// The host-side cell coordinates of a point (the same clamping as the kernels).
     pub fn cell_of(&self, p: &[f64]) -> [u32; 3] {
         let mut c = [0u32; 3];
         for k in 0..self.dim as usize {
-            let v = ((p[k] - self.origin[k]) / self.cell_size).floor();
+            let v = ((p[k] - self.origin[k]) / self.cell_extent[k]).floor();
             c[k] = v.clamp(0.0, self.grid_max[k]) as u32;
         }
         c
@@ -132,4 +177,8 @@ pub enum GridError {
     BadSupport(f64),
     #[error("the domain is empty along axis {axis}: [{lo}, {hi}]")]
     BadDomain { axis: usize, lo: f64, hi: f64 },
+    #[error(
+        "periodic axis {axis}: the period {period} is shorter than 3 support radii (3 x {support}); a periodic axis needs at least 3 cells"
+    )]
+    PeriodTooShort { axis: usize, period: f64, support: f64 },
 }

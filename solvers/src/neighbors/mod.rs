@@ -10,7 +10,9 @@ pub use cell_structure::CellStructure;
 pub use grid::{CellGrid, GridError};
 pub use neighbor_list::NeighborList;
 
-use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError};
+use adasph_runtime::{
+    Backend, KernelLaunch, KernelMeta, NeighborBuffers, PERIOD_PARAM, ParamValue, ParticleSet, RuntimeError,
+};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NeighborError {
@@ -36,6 +38,7 @@ pub struct NeighborSearch {
     dim: u32,
     lo: [f64; 3],
     hi: [f64; 3],
+    periodic: [bool; 3],
     cells: CellStructure,
     list: NeighborList,
 }
@@ -62,9 +65,18 @@ impl NeighborSearch {
             dim,
             lo,
             hi,
+            periodic: [false; 3],
             cells: CellStructure::new(),
             list: NeighborList::new(),
         }
+    }
+
+    /// The axes flagged in `periodic` wrap around `[lo, hi)`: neighbours are found across the
+    /// two ends, and the set's `period` parameter (the DSL's `min_image`) is set on update.
+    /// The particles must lie in `[lo, hi)` along those axes (`wrap_positions`).
+    pub fn with_periodic(mut self, periodic: [bool; 3]) -> Self {
+        self.periodic = periodic;
+        self
     }
 
     /// Sort `set` by cell (all its fields are reordered) and build its neighbour list.
@@ -81,7 +93,8 @@ impl NeighborSearch {
             .run(backend)?
             .as_real()
             .unwrap_or(f64::NAN);
-        let grid = CellGrid::new(self.dim, self.lo, self.hi, h_max)?;
+        let grid = CellGrid::periodic(self.dim, self.lo, self.hi, h_max, self.periodic)?;
+        set.set_param(PERIOD_PARAM, ParamValue::Vec(grid.period));
         self.cells.build(backend, set, grid)?;
         Ok(self.list.build(backend, set, &self.cells)?)
     }

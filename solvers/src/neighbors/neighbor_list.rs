@@ -15,7 +15,8 @@ use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleS
 /// cell at offset k (x fastest, offsets -1, 0, 1), or `cells` where that cell is empty or
 /// outside the grid. With `by_cell == 1` the points are the occupied cells of the structure
 /// itself, each standing in for all its particles by its first one (they share the cell's
-/// clamped coordinates); otherwise they are the particles `x[q]` of another set.
+/// clamped coordinates); otherwise they are the particles `x[q]` of another set. Along an
+/// axis whose bit is set in `wrap` (periodic), the offsets wrap around the grid.
 #[kernel]
 pub fn neighbor_cells(
     x: Array<Vec>,
@@ -25,8 +26,9 @@ pub fn neighbor_cells(
     cell_by_hash: Array<u32>,
     bucket_begin: Array<u32>,
     origin: Param<Vec>,
-    cell_size: Param<Real>,
+    cell_size: Param<Vec>,
     grid_max: Param<Vec>,
+    wrap: Param<u32>,
     shift: Param<u32>,
     cells: Param<u32>,
     by_cell: Param<u32>,
@@ -44,9 +46,18 @@ pub fn neighbor_cells(
     let gz = to_i32(component(grid_max, 2u32));
     let stride = select(DIM == 2, 9u32, 27u32);
     for c in 0..stride {
-        let nx = cx + to_i32(c % 3) - 1;
-        let ny = cy + to_i32((c / 3) % 3) - 1;
-        let nz = select(DIM == 2, cz, cz + to_i32(c / 9) - 1);
+        let mut nx = cx + to_i32(c % 3) - 1;
+        let mut ny = cy + to_i32((c / 3) % 3) - 1;
+        let mut nz = select(DIM == 2, cz, cz + to_i32(c / 9) - 1);
+        if (wrap & 1u32) != 0u32 {
+            nx = select(nx < 0, gx, select(nx > gx, 0, nx));
+        }
+        if (wrap & 2u32) != 0u32 {
+            ny = select(ny < 0, gy, select(ny > gy, 0, ny));
+        }
+        if (wrap & 4u32) != 0u32 {
+            nz = select(nz < 0, gz, select(nz > gz, 0, nz));
+        }
         let mut cell = cells;
         if nx >= 0 && ny >= 0 && nz >= 0 && nx <= gx && ny <= gy && nz <= gz {
             let key: u32 = morton_key(to_u32(nx), to_u32(ny), to_u32(nz));
@@ -87,6 +98,7 @@ pub fn neighbor_pass(
     cells: Param<u32>,
     width: Param<u32>,
     write_list: Param<u32>,
+    period: Param<Vec>,
     count: Out<u32>,
     list: Scatter<u32>,
 ) {
@@ -103,7 +115,7 @@ pub fn neighbor_pass(
             continue;
         }
         for j in cell_begin[cell]..cell_begin[cell + 1] {
-            let r = x[i] - target_x[j];
+            let r = min_image(x[i] - target_x[j], period);
             let hij = 0.5 * (h[i] + target_h[j]);
             if dot(r, r) < hij * hij {
                 if write_list == 1 || found < width {
@@ -179,8 +191,9 @@ pub(crate) fn around_cells(
         .buffer("cell_by_hash", cells.cell_by_hash.get())
         .buffer("bucket_begin", cells.bucket_begin.get())
         .vec("origin", grid.origin)
-        .real("cell_size", grid.cell_size)
+        .vec("cell_size", grid.cell_extent)
         .vec("grid_max", grid.grid_max)
+        .u32("wrap", grid.wrap_mask())
         .u32("shift", cells.hash_shift())
         .u32("cells", cells.cells() as u32)
         .u32("by_cell", query.is_none() as u32)

@@ -7,14 +7,14 @@ pub mod pressure_solver;
 pub use iisph_solver::Iisph;
 pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
 
-use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary};
+use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
 use crate::neighbors::{NeighborError, NeighborSearch};
 use adasph_runtime::output::Checkpoint;
-use adasph_runtime::scene::{BoundaryMethod, Scene, SolverKind, ViscosityKind};
+use adasph_runtime::scene::{BoundaryMethod, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
     Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
-    ParticleSet, RuntimeError,
+    PERIOD_PARAM, ParamValue, ParticleSet, RuntimeError,
 };
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -107,6 +107,9 @@ const CORE_KERNELS: &[&KernelMeta] = &[
     &escaped_count,
 ];
 
+/// The kernels of a scene with periodic axes.
+const PERIODIC_KERNELS: &[&KernelMeta] = &[&wrap_positions];
+
 /// The particle mass that makes a lattice of spacing `dx` have exactly the rest density:
 /// m = rho0 / sum_k W(k dx, h) over the lattice offsets k. With rho0 dx^d instead, the
 /// interior of a fresh block starts compressed by the kernel's lattice-sum error (4.6 % for
@@ -164,8 +167,24 @@ impl Simulation {
         let meshes = scene.load_meshes()?;
         let sdf = scene.sdf_scene_with_meshes(&meshes)?;
         b.set_sdf(&sdf)?;
+        let friction = scene.viscosity.walls == WallFriction::NoSlip;
+        let shape_velocity = |k: usize| scene.boundary.velocities.get(k).copied().unwrap_or([0.0; 3]);
+        let wall_options = WallOptions {
+            periodic: scene.periodic,
+            friction,
+            // The SDF scene lists the analytic shapes in order, then the meshes' grids.
+            primitive_velocities: scene
+                .boundary
+                .shapes
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| !matches!(s, Shape::Mesh { .. }))
+                .map(|(k, _)| shape_velocity(k))
+                .collect(),
+            mesh_velocities: meshes.iter().map(|m| shape_velocity(m.index)).collect(),
+        };
         let boundary: Box<dyn BoundaryModel> = match scene.boundary.method {
-            BoundaryMethod::Particles => Box::new(ParticleBoundary::new(
+            BoundaryMethod::Particles => Box::new(ParticleBoundary::with_options(
                 b,
                 &sdf.primitives,
                 &meshes.iter().map(|m| m.mesh.clone()).collect::<Vec<_>>(),
@@ -175,6 +194,7 @@ impl Simulation {
                 scene.particle_spacing,
                 h,
                 rho0,
+                &wall_options,
             )?),
             BoundaryMethod::Sdf => Box::new(SdfBoundary::new(b, scene.kernel, dim, rho0)?),
         };
@@ -230,22 +250,36 @@ impl Simulation {
         if let Some(k) = viscosity {
             plan.add_module("viscosity", &[k])?;
         }
+        let periodic = scene.periodic.iter().any(|p| *p);
+        if periodic {
+            plan.add_module("periodic", PERIODIC_KERNELS)?;
+        }
         plan.validate()?;
 
         let x = scene.fluid_positions();
         let v = scene.fluid_velocities();
         let n = x.len() / dim as usize;
-        let fluid = ParticleSet::allocate(b, &plan, n)?;
+        let mut fluid = ParticleSet::allocate(b, &plan, n)?;
         fluid.upload(b, "x", &HostData::Vec(x))?;
         fluid.upload(b, "v", &HostData::Vec(v.clone()))?;
         let mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
         fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
         fluid.upload(b, "h", &HostData::Real(vec![h; n]))?;
+        // The search grid reaches beyond the domain (escaping particles keep exact
+        // neighbours), except along a periodic axis, whose cells tile the period.
         let margin = 4.0 * h;
-        let lo = std::array::from_fn(|k| scene.domain.min[k] - margin);
-        let hi = std::array::from_fn(|k| scene.domain.max[k] + margin);
+        let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
+        let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
+        let period: [f64; 3] = std::array::from_fn(|k| {
+            if scene.periodic[k] {
+                scene.domain.max[k] - scene.domain.min[k]
+            } else {
+                0.0
+            }
+        });
+        fluid.set_param(PERIOD_PARAM, ParamValue::Vec(period));
         Ok(Simulation {
-            search: NeighborSearch::new(dim, lo, hi),
+            search: NeighborSearch::new(dim, lo, hi).with_periodic(scene.periodic),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
             speed_of_sound,
             scene,
@@ -307,6 +341,9 @@ impl Simulation {
         ];
         if let Some(k) = self.viscosity {
             m.push(("viscosity".to_string(), vec![k]));
+        }
+        if self.scene.periodic.iter().any(|p| *p) {
+            m.push(("periodic".to_string(), PERIODIC_KERNELS.to_vec()));
         }
         m
     }
@@ -391,7 +428,13 @@ impl Simulation {
         let spacing = h_min / self.scene.support_factor;
         // CFL condition as SPlisHSPlasH states it: dt = cfl 0.4 (2 r) / v_max.
         let mut dt = t.cfl * 0.4 * spacing / v_max.max(1e-9);
-        dt = dt.min(self.solver.max_dt(h_min)).clamp(t.dt_min, t.dt_max);
+        dt = dt.min(self.solver.max_dt(h_min));
+        if self.scene.viscosity.kind == ViscosityKind::Laplacian && self.scene.viscosity.coefficient > 0.0 {
+            // Explicit viscosity: dt <= 0.125 l^2 / nu (Morris et al. 1997, eq. 28), with
+            // Morris's smoothing length l = h / 2 (the cubic spline's support is 2 l).
+            dt = dt.min(0.125 * (0.5 * h_min).powi(2) / self.scene.viscosity.coefficient);
+        }
+        dt = dt.clamp(t.dt_min, t.dt_max);
         if self.step == 0 {
             dt = dt.min(t.first_dt());
         }
@@ -405,6 +448,15 @@ impl Simulation {
                 _ => l.real("nu", self.scene.viscosity.coefficient),
             };
             l.run(b)?;
+        }
+        if self.scene.viscosity.walls == WallFriction::NoSlip {
+            self.boundary.add_friction(
+                b,
+                &self.fluid,
+                self.search.cells(),
+                self.scene.viscosity.coefficient,
+                rho0,
+            )?;
         }
 
         let mut ctx = StepContext {
@@ -422,6 +474,12 @@ impl Simulation {
         KernelLaunch::new(&advance_position, &self.fluid)
             .real("dt", dt)
             .run(b)?;
+        if self.scene.periodic.iter().any(|p| *p) {
+            let d = &self.scene.domain;
+            KernelLaunch::new(&wrap_positions, &self.fluid)
+                .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
+                .run(b)?;
+        }
         self.boundary.after_advance(b, &self.fluid)?;
 
         self.time += dt;
