@@ -291,8 +291,9 @@ impl RustEmitter<'_> {
                 quote_spanned!(span=> #rt::SVec::normalize(#x))
             }
             Builtin::MinImage => {
+                // `__PERIODIC` is false for a launch whose `period` is zero: no wrap at all.
                 let (r, period) = (&a[0], &a[1]);
-                quote_spanned!(span=> #rt::SVec::min_image(#r, #period))
+                quote_spanned!(span=> { let __r = #r; if __PERIODIC { #rt::SVec::min_image(__r, #period) } else { __r } })
             }
             Builtin::VecZero => quote_spanned!(span=> #rt::SVec::<__S, __D>::zero()),
             Builtin::Sqrt => {
@@ -438,6 +439,25 @@ pub fn kernel_cpu(
             #rt::Reduced::None
         },
     };
+    // One body per SPH kernel function, and for kernels that call `min_image` one with and
+    // one without the periodic wrap (chosen by `CpuLaunch::periodic`).
+    let dispatch = if k.uses_min_image {
+        quote! {
+            match (__ctx.sph_kernel, __ctx.periodic) {
+                (#rt::SphKernelKind::WendlandC4, false) => #body_name::<__S, __D, #rt::WendlandC4, false>(__ctx),
+                (#rt::SphKernelKind::WendlandC4, true) => #body_name::<__S, __D, #rt::WendlandC4, true>(__ctx),
+                (#rt::SphKernelKind::CubicSpline, false) => #body_name::<__S, __D, #rt::CubicSpline, false>(__ctx),
+                (#rt::SphKernelKind::CubicSpline, true) => #body_name::<__S, __D, #rt::CubicSpline, true>(__ctx),
+            }
+        }
+    } else {
+        quote! {
+            match __ctx.sph_kernel {
+                #rt::SphKernelKind::WendlandC4 => #body_name::<__S, __D, #rt::WendlandC4, false>(__ctx),
+                #rt::SphKernelKind::CubicSpline => #body_name::<__S, __D, #rt::CubicSpline, false>(__ctx),
+            }
+        }
+    };
     Ok(quote! {
         #[doc(hidden)]
         #[allow(clippy::all, clippy::pedantic)]
@@ -445,15 +465,12 @@ pub fn kernel_cpu(
         where
             __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
         {
-            match __ctx.sph_kernel {
-                #rt::SphKernelKind::WendlandC4 => #body_name::<__S, __D, #rt::WendlandC4>(__ctx),
-                #rt::SphKernelKind::CubicSpline => #body_name::<__S, __D, #rt::CubicSpline>(__ctx),
-            }
+            #dispatch
         }
         #[doc(hidden)]
         #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
         #[inline(never)]
-        fn #body_name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
+        fn #body_name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn, const __PERIODIC: bool>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
         where
             __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
         {

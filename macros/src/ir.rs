@@ -259,6 +259,8 @@ pub struct Kernel {
     /// Neighbour sets iterated, in first-use order: `None` = own set.
     pub neighbor_sets: Vec<Option<Ident>>,
     pub uses_sdf: bool,
+    /// Calls `min_image` (always with the kernel's `period` parameter).
+    pub uses_min_image: bool,
     pub locals: Vec<LocalInfo>,
     pub body: Vec<Stmt>,
     pub tail: Option<Expr>,

@@ -34,6 +34,7 @@ pub struct Body {
     scopes: Vec<Vec<(String, LocalId)>>,
     pub neighbor_sets: Vec<Option<Ident>>,
     pub uses_sdf: bool,
+    pub uses_min_image: bool,
     pub funcs: Vec<syn::Path>,
     in_kernel: bool,
     loop_depth: usize,
@@ -47,6 +48,7 @@ impl Body {
             scopes: vec![Vec::new()],
             neighbor_sets: Vec::new(),
             uses_sdf: false,
+            uses_min_image: false,
             funcs: Vec::new(),
             in_kernel,
             loop_depth: 0,
@@ -918,6 +920,22 @@ impl Body {
             }
             self.uses_sdf = true;
         }
+        if b == Builtin::MinImage {
+            // The CPU code is compiled twice, with and without the wrap, and picks one per
+            // launch from the value of `period`: so the period must be that parameter.
+            if !self.in_kernel {
+                return err(func.span(), "`min_image` is only available in a `#[kernel]`");
+            }
+            let is_period = matches!(args[1].kind, ExprKind::ParamValue(k)
+                if self.params[k].name == "period" && self.params[k].ty == Ty::Vec);
+            if !is_period {
+                return err(
+                    args[1].span,
+                    "the second argument of `min_image` must be the kernel's `period: Param<Vec>` parameter",
+                );
+            }
+            self.uses_min_image = true;
+        }
         if b == Builtin::ParticleCount && !self.in_kernel {
             return err(func.span(), "`particle_count()` is only available in a `#[kernel]`");
         }
@@ -1486,6 +1504,7 @@ pub fn parse_kernel(reduce: Option<ReduceOp>, f: &syn::ItemFn) -> Result<Kernel>
         reduce,
         neighbor_sets: body.neighbor_sets,
         uses_sdf: body.uses_sdf,
+        uses_min_image: body.uses_min_image,
         locals: body.locals,
         body: stmts,
         tail,

@@ -153,6 +153,9 @@ pub struct CpuLaunch<'a, S, const D: usize> {
     pub neighbors: Vec<NeighborCsr<'a>>,
     pub sph_kernel: SphKernelKind,
     pub sdf: &'a SdfScene,
+    /// The launch's `period` parameter is non-zero: kernels that call `min_image` run their
+    /// wrapping body (the other skips the wrap entirely, a quarter of a neighbour pass).
+    pub periodic: bool,
 }
 
 fn wrong_arg(kernel_param: usize, want: &str) -> ! {

@@ -274,6 +274,7 @@ impl Backend for Mock {
                 neighbors: lists.iter().map(|(o, l)| NeighborCsr { offsets: o, list: l }).collect(),
                 sph_kernel: self.sph,
                 sdf: &self.sdf,
+                periodic: false,
             };
             (k.cpu_f64_3)(&cpu)
         };

@@ -673,6 +673,7 @@ fn launch<'a>(
         neighbors,
         sph_kernel: SphKernelKind::WendlandC4,
         sdf,
+        periodic: false,
     }
 }
 

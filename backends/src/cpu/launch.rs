@@ -157,12 +157,18 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
                 }
             }
         }
+        // A non-zero `period` parameter selects the wrapping body of `min_image` kernels.
+        let periodic = kernel.params.iter().zip(launch.args).any(|(p, a)| {
+            p.name == adasph_runtime::PERIOD_PARAM
+                && matches!(a, LaunchArg::Value(ParamValue::Vec(v)) if v.iter().any(|c| *c != 0.0))
+        });
         let ctx = CpuLaunch {
             n: launch.n,
             args,
             neighbors,
             sph_kernel: self.sph_kernel,
             sdf: &self.sdf,
+            periodic,
         };
         // A panic in generated code (an index out of range) becomes an error.
         catch_unwind(AssertUnwindSafe(|| f(&ctx)))
