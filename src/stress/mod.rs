@@ -6,6 +6,7 @@ mod bad_states;
 mod cfl_sweep;
 mod impact;
 mod long_run;
+mod plot;
 mod precision;
 mod report;
 mod trial;
@@ -31,6 +32,8 @@ pub enum StressError {
     },
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("plot {path}: {message}")]
+    Plot { path: PathBuf, message: String },
 }
 
 impl From<SceneError> for StressError {

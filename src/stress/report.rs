@@ -1,6 +1,7 @@
 //! The stress table: one finding per case, combination and setting; stress.csv and
 //! stress.md.
 
+use super::plot::{PlotSpec, plot_curves};
 use super::{Combination, StressError, TrialOutcome};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -202,6 +203,41 @@ impl StressReport {
         };
         put("stress.csv", self.csv())?;
         put("stress.md", self.markdown())?;
+        for (name, spec, curves) in [
+            (
+                "cfl_sweep.png",
+                PlotSpec {
+                    title: "CFL sweep, 2-D dam break: largest density error",
+                    x_label: "CFL factor",
+                    y_label: "max density error (%)",
+                    log_y: true,
+                },
+                &self.cfl_curves,
+            ),
+            (
+                "long_run.png",
+                PlotSpec {
+                    title: "Long run, settled 2-D tank: kinetic energy",
+                    x_label: "t (s)",
+                    y_label: "kinetic energy (J)",
+                    log_y: true,
+                },
+                &self.long_run_curves,
+            ),
+            (
+                "precision.png",
+                PlotSpec {
+                    title: "f32 against f64: relative kinetic energy difference",
+                    x_label: "t (s)",
+                    y_label: "|E_f32 - E_f64| / E_f64",
+                    log_y: true,
+                },
+                &self.precision_curves,
+            ),
+        ] {
+            let path = dir.join(name);
+            plot_curves(&path, &spec, curves).map_err(|message| StressError::Plot { path, message })?;
+        }
         Ok(())
     }
 }

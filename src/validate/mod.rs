@@ -14,7 +14,7 @@ mod convergence;
 mod dam_break_front;
 mod hydrostatic;
 mod lid_driven_cavity;
-mod plot;
+pub(crate) mod plot;
 mod refs;
 mod report;
 mod snapshot;

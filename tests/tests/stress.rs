@@ -92,5 +92,11 @@ fn quick_stress_reports_every_case_for_every_combination() {
         md.matches("| cfl sweep |").count(),
         SOLVERS.len() * BOUNDARIES.len() * 3
     );
+    // One plot per series kind: valid PNGs with something drawn.
+    for name in ["cfl_sweep.png", "long_run.png", "precision.png"] {
+        let bytes = std::fs::read(out.join(name)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name} is not a PNG");
+        assert!(bytes.len() > 10_000, "{name}: only {} bytes", bytes.len());
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
