@@ -14,7 +14,7 @@
 
 use super::{Case, CaseInput, CaseRun, Curve, Measure, Panel, Snapshot, Unit, ValidateError};
 use adasph_runtime::scene::Scene;
-use adasph_solvers::simulation::Simulation;
+use adasph_solvers::simulation::{Simulation, SimulationError};
 
 pub const CASE: Case = Case {
     name: "dam_break_martin_moyce",
@@ -56,6 +56,17 @@ fn mean_abs_error(series: &[(f64, f64)], reference: &[(f64, f64)]) -> f64 {
 }
 
 fn run(input: &CaseInput) -> Result<CaseRun, ValidateError> {
+    let mut sim = Simulation::new(input.scene.clone(), input.backend).map_err(|e| input.sim_error(e))?;
+    run_stepping(input, &mut sim, &mut |sim| sim.step().map(drop))
+}
+
+/// The case on `sim` (built from `input.scene`), advanced by `step` (`adasph bench` times
+/// the steps and keeps their statistics; the sampling of the front is not in a step).
+pub(crate) fn run_stepping(
+    input: &CaseInput,
+    sim: &mut Simulation,
+    step: &mut dyn FnMut(&mut Simulation) -> Result<(), SimulationError>,
+) -> Result<CaseRun, ValidateError> {
     let scene = &input.scene;
     let block = &scene.fluid[0];
     let a = column_width(scene);
@@ -90,14 +101,13 @@ fn run(input: &CaseInput) -> Result<CaseRun, ValidateError> {
         )));
     }
 
-    let mut sim = Simulation::new(scene.clone(), input.backend).map_err(|e| input.sim_error(e))?;
     let mut front = Vec::new();
     let mut height = Vec::new();
     let mut next = 0.0;
     loop {
         let last = sim.time() >= needed;
         if last || sim.time() >= next - 1e-12 {
-            let snap = Snapshot::positions(&mut sim).map_err(|e| input.sim_error(e))?;
+            let snap = Snapshot::positions(sim).map_err(|e| input.sim_error(e))?;
             let counts = snap.neighbour_counts(2.0 * dx);
             let (mut x_max, mut y_max) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
             for (k, &c) in counts.iter().enumerate() {
@@ -117,7 +127,7 @@ fn run(input: &CaseInput) -> Result<CaseRun, ValidateError> {
         if last {
             break;
         }
-        sim.step().map_err(|e| input.sim_error(e))?;
+        step(sim).map_err(|e| input.sim_error(e))?;
     }
     let front_plot: Vec<(f64, f64)> = front.iter().copied().filter(|p| p.0 <= FRONT_T_MAX + 0.5).collect();
     let particles = sim.particles();

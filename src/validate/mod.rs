@@ -10,9 +10,9 @@
 //! [`CASES`].
 
 mod convergence;
-mod dam_break_front;
+pub(crate) mod dam_break_front;
 mod hydrostatic;
-mod plot;
+pub(crate) mod plot;
 mod refs;
 mod report;
 mod snapshot;
@@ -205,7 +205,7 @@ pub fn repo_roots() -> Vec<PathBuf> {
 }
 
 /// The first scenes/validation/ folder among the repository roots.
-fn scenes_dir() -> Result<PathBuf, ValidateError> {
+pub(crate) fn scenes_dir() -> Result<PathBuf, ValidateError> {
     let roots = repo_roots();
     let candidates: Vec<PathBuf> = roots.iter().map(|r| r.join("scenes").join("validation")).collect();
     candidates

@@ -15,7 +15,7 @@ const HEIGHT: u32 = 520;
 const REFERENCE_COLOURS: [RGBColor; 3] = [BLACK, RGBColor(120, 120, 120), RGBColor(150, 80, 0)];
 const RUN_COLOURS: [RGBColor; 3] = [RGBColor(230, 120, 0), RGBColor(0, 140, 70), RGBColor(20, 60, 220)];
 
-fn register_fonts() {
+pub(crate) fn register_fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // DejaVu Sans is a valid font; a failure would only leave the text out.
@@ -112,7 +112,7 @@ pub fn plot_case(name: &str, runs: &[(String, u32, CaseRun)], path: &Path) -> Re
     write_png(path, w, h, &buffer).map_err(fail)
 }
 
-fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
+pub(crate) fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
     let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w, h);
     encoder.set_color(png::ColorType::Rgb);
