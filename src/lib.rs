@@ -8,6 +8,7 @@ pub use adasph_macros::{func, kernel};
 pub use adasph_runtime as runtime;
 pub use adasph_solvers as solvers;
 
+pub mod bench;
 pub mod stress;
 pub mod validate;
 

@@ -83,6 +83,15 @@ enum Command {
         #[arg(long, default_value = "scenes/stress")]
         scenes: PathBuf,
     },
+    /// Run time against error: every solver, tolerance, resolution and backend on the 2-D and
+    /// 3-D dam breaks (bench.csv, bench.md and pareto.png in --out).
+    Bench {
+        /// Tiny scenes, short end times (about 1-2 minutes on 2 cores).
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
     /// Write every kernel's WGSL (2-D and 3-D) and its SPIR-V, MSL, HLSL and GLSL translations.
     Shaders {
         /// Output folder (created if missing).
@@ -140,6 +149,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Shaders { out }) => write_shaders(&out),
         Some(Command::Stress { quick, out, scenes }) => stress(quick, out, scenes),
+        Some(Command::Bench { quick, out }) => bench(quick, out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -158,6 +168,18 @@ fn stress(quick: bool, out: PathBuf, scenes: PathBuf) -> Result<(), String> {
         "{} findings, {unstable} unstable; table in {}",
         report.findings.len(),
         options.out.join("stress.md").display()
+    );
+    Ok(())
+}
+
+fn bench(quick: bool, out: PathBuf) -> Result<(), String> {
+    let options = adasph::bench::BenchOptions { quick, out };
+    let report = adasph::bench::run(&options, &mut std::io::stdout()).map_err(|e| e.to_string())?;
+    let failed = report.rows.iter().filter(|r| !r.ok()).count();
+    println!(
+        "{} configurations, {failed} failed; bench.csv, bench.md and pareto.png in {}",
+        report.rows.len(),
+        options.out.display()
     );
     Ok(())
 }
