@@ -16,6 +16,15 @@ pub struct Machine {
     pub gpu: Option<String>,
     /// Why there is no GPU backend.
     pub gpu_missing: Option<String>,
+    /// /proc/loadavg's 1, 5 and 15 minute load averages when the bench started.
+    pub load_start: String,
+}
+
+/// The 1, 5 and 15 minute load averages ("" where /proc/loadavg cannot be read).
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|t| t.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
 }
 
 impl Machine {
@@ -41,6 +50,7 @@ impl Machine {
             rayon_threads: rayon::current_num_threads(),
             gpu,
             gpu_missing,
+            load_start: load_average(),
         })
     }
 
@@ -63,7 +73,10 @@ impl Machine {
     /// The lines printed at the top of the bench and of bench.md.
     pub fn lines(&self) -> Vec<String> {
         let mut v = vec![
-            format!("machine: {}, {} logical CPUs", self.cpu, self.cores),
+            format!(
+                "machine: {}, {} logical CPUs, load average {} (1, 5, 15 min) at the start",
+                self.cpu, self.cores, self.load_start
+            ),
             format!(
                 "rayon threads: {} (RAYON_NUM_THREADS {})",
                 self.rayon_threads,

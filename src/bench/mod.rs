@@ -17,7 +17,7 @@ mod measure;
 mod pareto;
 mod report;
 
-pub use machine::Machine;
+pub use machine::{Machine, load_average};
 pub use measure::RunOutcome;
 pub use pareto::{ParetoPanel, pareto_front, plot_pareto};
 pub use report::{BenchReport, CSV_HEADER, Row};
@@ -237,6 +237,7 @@ pub fn run(options: &BenchOptions, log: &mut dyn Write) -> Result<BenchReport, B
         quick: options.quick,
         machine,
         rows,
+        load_end: load_average(),
     };
     report.write(&options.out)?;
     let png = options.out.join("pareto.png");

@@ -46,13 +46,16 @@ pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
 pub struct ParetoPoint {
     pub solver: &'static str,
     pub backend: BackendSelector,
+    /// A backend on an emulated device (lavapipe): drawn, but not on the front.
+    pub emulated: bool,
     pub wall_median_s: f64,
     pub wall_min_s: f64,
     pub wall_max_s: f64,
     pub error: f64,
 }
 
-/// One panel: the points of one scene against one error measure, and their front.
+/// One panel: the points of one scene against one error measure, and their front (of the
+/// points on real devices: an emulated GPU's times say nothing about a GPU).
 #[derive(Clone, Debug)]
 pub struct ParetoPanel {
     pub title: String,
@@ -72,6 +75,7 @@ impl ParetoPanel {
                 Some(ParetoPoint {
                     solver: r.config.solver,
                     backend: r.config.backend,
+                    emulated: r.emulated,
                     wall_median_s: r.wall_median_s,
                     wall_min_s: r.wall_min_s,
                     wall_max_s: r.wall_max_s,
@@ -80,7 +84,16 @@ impl ParetoPanel {
             })
             .filter(|p| p.wall_median_s > 0.0)
             .collect();
-        let xy: Vec<(f64, f64)> = points.iter().map(|p| (p.wall_median_s, p.error)).collect();
+        let xy: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| {
+                if p.emulated {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    (p.wall_median_s, p.error)
+                }
+            })
+            .collect();
         ParetoPanel {
             title: title.to_string(),
             y_label,
@@ -230,11 +243,13 @@ fn draw_legend(panels: &[ParetoPanel], area: &Area<'_>) -> DrawResult {
             x += 150;
         }
     }
-    area.draw(&Text::new(
-        "filled: cpu, hollow: gpu; bars: min-max wall time of the runs",
-        (x + 20, y - 8),
-        font,
-    ))?;
+    let emulated = panels.iter().flat_map(|p| &p.points).any(|p| p.emulated);
+    let note = if emulated {
+        "filled: cpu, hollow: gpu (emulated: not on the front); bars: min-max wall time of the runs"
+    } else {
+        "filled: cpu, hollow: gpu; bars: min-max wall time of the runs"
+    };
+    area.draw(&Text::new(note, (x + 20, y - 8), font))?;
     Ok(())
 }
 

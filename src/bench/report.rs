@@ -127,6 +127,8 @@ pub struct BenchReport {
     pub quick: bool,
     pub machine: Machine,
     pub rows: Vec<Row>,
+    /// The load averages when the last run ended.
+    pub load_end: String,
 }
 
 impl BenchReport {
@@ -164,6 +166,20 @@ impl BenchReport {
         for line in self.machine.lines() {
             let _ = writeln!(out, "- {line}");
         }
+        let _ = writeln!(out, "- load average at the end: {}", self.load_end);
+        let simulated: Vec<String> = [BenchScene::DamBreak2d, BenchScene::DamBreak3d]
+            .iter()
+            .filter_map(|&scene| {
+                let t = self
+                    .rows
+                    .iter()
+                    .filter(|r| r.config.scene == scene && r.ok())
+                    .map(|r| r.simulated_s)
+                    .fold(f64::NAN, f64::max);
+                t.is_finite().then(|| format!("{} {t:.3} s", scene.name()))
+            })
+            .collect();
+        let _ = writeln!(out, "- simulated time: {}", simulated.join(", "));
         let _ = writeln!(
             out,
             "- {} runs per configuration (the failed ones once); wall = set-up + steps, median (min-max); the front sampling is not timed; figures other than the times are the first run's",
@@ -185,11 +201,13 @@ impl BenchReport {
                 (_, Some(e)) => format!("{e:.4}"),
                 (_, None) => "n/a".to_string(),
             };
+            // A `|` would end the cell.
             let note = if r.ok() {
                 r.message()
             } else {
                 format!("**failed**: {}", r.message())
-            };
+            }
+            .replace('|', "/");
             let _ = writeln!(
                 out,
                 "| {} | {} | {} | {} | {} | {} | {} | {:.3} s ({:.3}-{:.3}) | {:.3} s | {:.3e} | {:.2} + {:.2} | {:.4} % | {} | {} |",

@@ -174,13 +174,15 @@ fn quick_bench_reports_every_configuration() {
             assert!(a.wall_median_s < b.wall_median_s, "{}", p.title);
             assert!(a.error > b.error, "{}", p.title);
         }
-        // No point beats a point of the front in both.
+        // No point on a real device beats a point of the front in both (an emulated GPU's
+        // points are drawn but not on the front).
         for &k in &p.front {
             let f = &p.points[k];
+            assert!(!f.emulated, "{}", p.title);
             assert!(
                 !p.points
                     .iter()
-                    .any(|q| q.wall_median_s < f.wall_median_s && q.error < f.error),
+                    .any(|q| !q.emulated && q.wall_median_s < f.wall_median_s && q.error < f.error),
                 "{}",
                 p.title
             );
