@@ -4,7 +4,7 @@
 //! an RGB buffer, DejaVu Sans compiled in, the png crate).
 
 use super::report::Curve;
-use crate::validate::plot::{register_fonts, write_png};
+use crate::validate::plot::{draw_legend, register_fonts, write_png};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -114,15 +114,7 @@ where
             .draw_series(points.iter().map(|p| Circle::new(*p, 2, c.filled())))
             .map_err(|e| e.to_string())?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    Ok(())
+    draw_legend(chart)
 }
 
 fn chart_builder<'a, 'b>(

@@ -98,18 +98,27 @@ pub fn plot_case(name: &str, runs: &[(String, u32, CaseRun)], path: &Path) -> Re
                     .label(format!("adasph {label}"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .label_font(("sans-serif", 14))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| fail(e.to_string()))?;
+            draw_legend(&mut chart).map_err(fail)?;
         }
         root.present().map_err(|e| fail(e.to_string()))?;
     }
     write_png(path, w, h, &buffer).map_err(fail)
+}
+
+/// The legend of the labelled series, top left on a translucent white box (every plot of
+/// the facade draws it the same way).
+pub(crate) fn draw_legend<'a, CT>(chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>) -> Result<(), String>
+where
+    CT: plotters::coord::CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
 }
 
 pub(crate) fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
