@@ -82,7 +82,7 @@ pub fn artificial_viscosity(
 /// a_i += sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + eta^2) v_ij,
 /// with mu = rho nu (so (mu_i + mu_j) / (rho_i rho_j) = nu (1/rho_j + 1/rho_i)) and Morris's
 /// eta^2 = 0.01 l^2 of his smoothing length l = h_ij / 2 (our h is the support radius): with
-/// 0.01 h_ij^2 the operator gives 0.96 of the Laplacian on a lattice (cubic spline, h = 2 dx).
+/// 0.01 h_ij^2 the operator gives 0.98 of the Laplacian on a lattice (cubic spline, h = 2 dx).
 #[kernel]
 pub fn laplacian_viscosity(
     x: Field<Vec>,
