@@ -14,7 +14,7 @@ use adasph_runtime::output::Checkpoint;
 use adasph_runtime::scene::{BoundaryMethod, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
     Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
-    PERIOD_PARAM, ParamValue, ParticleSet, RuntimeError,
+    ParticleSet, RuntimeError,
 };
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -250,8 +250,7 @@ impl Simulation {
         if let Some(k) = viscosity {
             plan.add_module("viscosity", &[k])?;
         }
-        let periodic = scene.periodic.iter().any(|p| *p);
-        if periodic {
+        if scene.periodic.contains(&true) {
             plan.add_module("periodic", PERIODIC_KERNELS)?;
         }
         plan.validate()?;
@@ -259,25 +258,18 @@ impl Simulation {
         let x = scene.fluid_positions();
         let v = scene.fluid_velocities();
         let n = x.len() / dim as usize;
-        let mut fluid = ParticleSet::allocate(b, &plan, n)?;
+        let fluid = ParticleSet::allocate(b, &plan, n)?;
         fluid.upload(b, "x", &HostData::Vec(x))?;
         fluid.upload(b, "v", &HostData::Vec(v.clone()))?;
         let mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
         fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
         fluid.upload(b, "h", &HostData::Real(vec![h; n]))?;
         // The search grid reaches beyond the domain (escaping particles keep exact
-        // neighbours), except along a periodic axis, whose cells tile the period.
+        // neighbours), except along a periodic axis, whose cells tile the period. The search
+        // sets the fluid's `period` parameter on every update, before any pair kernel runs.
         let margin = 4.0 * h;
         let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
         let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
-        let period: [f64; 3] = std::array::from_fn(|k| {
-            if scene.periodic[k] {
-                scene.domain.max[k] - scene.domain.min[k]
-            } else {
-                0.0
-            }
-        });
-        fluid.set_param(PERIOD_PARAM, ParamValue::Vec(period));
         Ok(Simulation {
             search: NeighborSearch::new(dim, lo, hi).with_periodic(scene.periodic),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
@@ -342,7 +334,7 @@ impl Simulation {
         if let Some(k) = self.viscosity {
             m.push(("viscosity".to_string(), vec![k]));
         }
-        if self.scene.periodic.iter().any(|p| *p) {
+        if self.scene.periodic.contains(&true) {
             m.push(("periodic".to_string(), PERIODIC_KERNELS.to_vec()));
         }
         m
@@ -474,7 +466,7 @@ impl Simulation {
         KernelLaunch::new(&advance_position, &self.fluid)
             .real("dt", dt)
             .run(b)?;
-        if self.scene.periodic.iter().any(|p| *p) {
+        if self.scene.periodic.contains(&true) {
             let d = &self.scene.domain;
             KernelLaunch::new(&wrap_positions, &self.fluid)
                 .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
