@@ -46,13 +46,18 @@ pub enum RuntimeError {
     },
     #[error("particle set `{set}`: the permutation {buffer:?} must be a u32 buffer of at least {want} elements")]
     BadPermutation { set: String, buffer: BufferId, want: usize },
+    #[error("particle set `{set}`: {want} particles do not fit its capacity of {capacity}")]
+    OverCapacity { set: String, want: usize, capacity: usize },
 }
 
 /// A named set of `len` particles: exactly the fields of its [`FieldPlan`], one buffer each.
+/// The buffers hold `capacity >= len` elements, so that adaptivity can change the particle
+/// count on the device without reallocating every step; launches run over `len`.
 #[derive(Debug)]
 pub struct ParticleSet {
     name: String,
     len: usize,
+    capacity: usize,
     fields: BTreeMap<String, (ElemType, BufferId)>,
     /// One scratch column per element type for [`ParticleSet::gather_all`], allocated on
     /// first use and reused.
@@ -70,15 +75,27 @@ impl ParticleSet {
     /// Allocate every field of `plan` (and nothing else) for `len` particles, zero-filled.
     /// On an error the buffers allocated so far are freed again.
     pub fn allocate(backend: &mut dyn Backend, plan: &FieldPlan, len: usize) -> Result<Self, RuntimeError> {
+        Self::allocate_with_capacity(backend, plan, len, len)
+    }
+
+    /// As [`ParticleSet::allocate`], with room for `capacity` particles (at least `len`).
+    pub fn allocate_with_capacity(
+        backend: &mut dyn Backend,
+        plan: &FieldPlan,
+        len: usize,
+        capacity: usize,
+    ) -> Result<Self, RuntimeError> {
+        let capacity = capacity.max(len);
         let mut set = ParticleSet {
             name: plan.set_name().to_string(),
             len,
+            capacity,
             fields: BTreeMap::new(),
             scratch: Vec::new(),
             params: vec![(PERIOD_PARAM.to_string(), ParamValue::Vec([0.0; 3]))],
         };
         for (name, ty) in plan.fields() {
-            let id = match backend.alloc(ty, len) {
+            let id = match backend.alloc(ty, capacity) {
                 Ok(id) => id,
                 Err(e) => {
                     set.free(backend);
@@ -104,6 +121,47 @@ impl ParticleSet {
 
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+
+    /// The particles the buffers have room for.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Change the particle count (at most the capacity). The values of particles beyond the
+    /// old count are whatever the buffers hold there.
+    pub fn set_len(&mut self, len: usize) -> Result<(), RuntimeError> {
+        if len > self.capacity {
+            return Err(RuntimeError::OverCapacity {
+                set: self.name.clone(),
+                want: len,
+                capacity: self.capacity,
+            });
+        }
+        self.len = len;
+        Ok(())
+    }
+
+    /// Make room for at least `capacity` particles, keeping the values of the first `len`.
+    /// Growing copies every column through the host once; callers grow geometrically, so
+    /// that this stays rare.
+    pub fn reserve(&mut self, backend: &mut dyn Backend, capacity: usize) -> Result<(), RuntimeError> {
+        if capacity <= self.capacity {
+            return Ok(());
+        }
+        let dim = backend.dim();
+        for (ty, id) in self.fields.values_mut() {
+            let old = backend.download(*id)?;
+            let grown = backend.alloc(*ty, capacity)?;
+            backend.upload(grown, &resized(old, capacity, dim))?;
+            backend.free(*id);
+            *id = grown;
+        }
+        for (_, id) in self.scratch.drain(..) {
+            backend.free(id);
+        }
+        self.capacity = capacity;
+        Ok(())
     }
 
     /// Bind `value` to the `Param` named `name` of every later launch over this set that does
@@ -183,13 +241,24 @@ impl ParticleSet {
                 want: self.len,
             });
         }
-        backend.upload(id, data)?;
+        if self.capacity > self.len {
+            backend.upload(id, &resized(data.clone(), self.capacity, dim))?;
+        } else {
+            backend.upload(id, data)?;
+        }
         Ok(())
     }
 
+    /// The first `len` values of the column `name`.
     pub fn download(&self, backend: &mut dyn Backend, name: &str) -> Result<HostData, RuntimeError> {
         let (_, id) = self.entry(name)?;
-        Ok(backend.download(id)?)
+        let data = backend.download(id)?;
+        let dim = backend.dim();
+        Ok(if data.len(dim) > self.len {
+            resized(data, self.len, dim)
+        } else {
+            data
+        })
     }
 
     /// Set every particle's value of `name` to `value`.
@@ -212,27 +281,42 @@ impl ParticleSet {
     /// element type, whose buffer then becomes the field's, the field's old buffer becoming
     /// the scratch: one extra column per element type, allocated once and reused.
     pub fn gather_all(&mut self, backend: &mut dyn Backend, perm: BufferId) -> Result<(), RuntimeError> {
-        if backend.buffer_type(perm)? != ElemType::U32 || backend.buffer_len(perm)? < self.len {
+        self.gather_all_into(backend, perm, self.len)
+    }
+
+    /// Rebuild the set as `new_len` particles, `field[k] = old_field[perm[k]]` for
+    /// `k < new_len` (every `perm[k]` below the old count): adaptivity's removal and
+    /// duplication of particles in one pass. `new_len` must fit the capacity.
+    pub fn gather_all_into(&mut self, backend: &mut dyn Backend, perm: BufferId, new_len: usize) -> Result<(), RuntimeError> {
+        if new_len > self.capacity {
+            return Err(RuntimeError::OverCapacity {
+                set: self.name.clone(),
+                want: new_len,
+                capacity: self.capacity,
+            });
+        }
+        if backend.buffer_type(perm)? != ElemType::U32 || backend.buffer_len(perm)? < new_len {
             return Err(RuntimeError::BadPermutation {
                 set: self.name.clone(),
                 buffer: perm,
-                want: self.len,
+                want: new_len,
             });
         }
         for (ty, id) in self.fields.values_mut() {
             let slot = match self.scratch.iter().position(|(t, _)| t == ty) {
                 Some(k) => k,
                 None => {
-                    let s = backend.alloc(*ty, self.len)?;
+                    let s = backend.alloc(*ty, self.capacity)?;
                     self.scratch.push((*ty, s));
                     self.scratch.len() - 1
                 }
             };
             let dst = self.scratch[slot].1;
-            backend.gather(*id, perm, dst, self.len)?;
+            backend.gather(*id, perm, dst, new_len)?;
             self.scratch[slot].1 = *id;
             *id = dst;
         }
+        self.len = new_len;
         Ok(())
     }
 
@@ -243,6 +327,29 @@ impl ParticleSet {
         }
         for (_, id) in &self.scratch {
             backend.free(*id);
+        }
+    }
+}
+
+/// `data` cut or zero-padded to `len` elements.
+fn resized(data: HostData, len: usize, dim: u32) -> HostData {
+    let d = dim as usize;
+    match data {
+        HostData::Real(mut v) => {
+            v.resize(len, 0.0);
+            HostData::Real(v)
+        }
+        HostData::Vec(mut v) => {
+            v.resize(len * d, 0.0);
+            HostData::Vec(v)
+        }
+        HostData::U32(mut v) => {
+            v.resize(len, 0);
+            HostData::U32(v)
+        }
+        HostData::I32(mut v) => {
+            v.resize(len, 0);
+            HostData::I32(v)
         }
     }
 }

@@ -1,5 +1,6 @@
 //! adasph-solvers: the physics modules, written as DSL kernels plus host-side control.
 
+pub mod adaptivity;
 pub mod boundary;
 pub mod density;
 pub mod dfsph;
@@ -7,6 +8,7 @@ pub mod fluid;
 pub mod iisph;
 pub mod neighbors;
 pub mod simulation;
+pub mod split_patterns;
 pub mod wcsph;
 
 use adasph_runtime::KernelMeta;
@@ -51,6 +53,12 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         &boundary::particles::wall_ghost_velocity,
         &boundary::sdf::sdf_boundary_terms,
         &boundary::sdf::sdf_keep_out,
+    ]);
+    all.extend_from_slice(adaptivity::KERNELS);
+    all.extend_from_slice(&[
+        &adaptivity::surface_distance::surface_distance_step,
+        &adaptivity::surface_distance::surface_distance_commit,
+        &adaptivity::sizing::target_mass_from_distance,
     ]);
     all
 }

@@ -19,6 +19,14 @@ pub const STEP_COLUMNS: &[&str] = &[
     "density_error_max_percent",
     "kinetic_energy",
     "escaped",
+    "splits",
+    "merges",
+    "shares",
+    "blending",
+    "min_mass",
+    "max_mass",
+    "levels",
+    "hash_collisions",
 ];
 
 /// How a value is printed in the CSV: integers without a fraction (`12`, `-0`), everything

@@ -26,12 +26,14 @@
 //! that the particles' cells tile the block; `inset` is SPlisHSPlasH's regular block sampling,
 //! `n = round(L / s) - 1` particles per axis at `min + (k + 1) s`.
 
+mod adaptivity;
 mod error;
 mod meshes;
 mod overrides;
 mod raw;
 mod validate;
 
+pub use adaptivity::{AdaptivitySpec, SplitPatternChoice};
 pub use error::SceneError;
 pub use meshes::{BoundaryMesh, MESH_GRID_FRACTION};
 pub use validate::MAX_PARTICLES;
@@ -78,6 +80,8 @@ pub struct Scene {
     pub viscosity: ViscositySpec,
     pub time: TimeSpec,
     pub output: OutputSpec,
+    /// Spatial adaptivity (JSON `adaptivity`; absent = uniform resolution).
+    pub adaptivity: Option<AdaptivitySpec>,
 }
 
 /// A box of fluid at rest or moving uniformly.

@@ -37,6 +37,7 @@ struct RawScene {
     time: super::TimeSpec,
     #[serde(default)]
     output: OutputSpec,
+    adaptivity: Option<super::AdaptivitySpec>,
 }
 
 fn default_rest_density() -> f64 {
@@ -488,5 +489,6 @@ fn convert(raw: RawScene, file: &str, base_dir: &Path) -> Result<Scene, SceneErr
         viscosity: raw.viscosity,
         time: raw.time,
         output: raw.output,
+        adaptivity: raw.adaptivity,
     })
 }

@@ -166,6 +166,10 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
         ));
     }
 
+    if let Some(a) = &scene.adaptivity {
+        validate_adaptivity(&c, scene, a)?;
+    }
+
     // Periodic axes: a whole number of spacings (the lattice continues across the seam) and
     // at least 3 support radii (3 neighbour cells).
     for (k, axis) in ["x", "y", "z"].iter().enumerate().take(d) {
@@ -423,6 +427,55 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
                 ));
             }
         }
+    }
+    Ok(())
+}
+
+/// The adaptivity keys: ranges, and the boundary method whose wall terms follow each
+/// particle's own support.
+fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) -> Result<(), SceneError> {
+    if !(a.alpha.is_finite() && (1.0..=1.0e6).contains(&a.alpha)) {
+        return Err(c.err(
+            "adaptivity.alpha",
+            num(a.alpha),
+            "the coarsest-to-finest volume ratio must be between 1 and 1e6",
+        ));
+    }
+    c.positive("adaptivity.grading", a.grading)?;
+    c.non_negative("adaptivity.blend_viscosity", a.blend_viscosity)?;
+    if let Some(d) = a.coarsening_distance {
+        c.non_negative("adaptivity.coarsening_distance", d)?;
+    }
+    if let Some(d) = a.surface_distance_max {
+        c.positive("adaptivity.surface_distance_max", d)?;
+    }
+    if let Some(s) = a.initial_spacing {
+        c.positive("adaptivity.initial_spacing", s)?;
+        let coarsest = scene.particle_spacing * a.spacing_ratio_max(scene.dimension);
+        if s < scene.particle_spacing * (1.0 - 1e-9) || s > coarsest * (1.0 + 1e-9) {
+            return Err(c.err(
+                "adaptivity.initial_spacing",
+                num(s),
+                format!(
+                    "must lie between the finest spacing {} and the coarsest {} (alpha^(1/{}) times it)",
+                    num(scene.particle_spacing),
+                    num(coarsest),
+                    scene.dimension
+                ),
+            ));
+        }
+    }
+    if a.every == 0 {
+        return Err(c.err("adaptivity.every", "0", "must be at least 1"));
+    }
+    if scene.boundary.method != BoundaryMethod::Sdf && !scene.boundary.shapes.is_empty() {
+        // Boundary particles carry one support and their cells are sized for it: a coarse
+        // fluid particle would miss the wall particles beyond one cell.
+        return Err(c.err(
+            "boundary.method",
+            "\"particles\"",
+            "adaptive scenes need `boundary.method` = \"sdf\" (semi-analytic walls follow each particle's support)",
+        ));
     }
     Ok(())
 }

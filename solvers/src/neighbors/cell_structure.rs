@@ -207,6 +207,10 @@ impl CellStructure {
     pub fn grid(&self) -> Option<CellGrid> {
         self.grid
     }
+    /// The hash of every occupied cell, sorted (after a build with at least one cell).
+    pub(crate) fn sorted_hashes(&self) -> Option<BufferId> {
+        self.cell_hash.id.filter(|_| self.cells > 0)
+    }
     /// Occupied cells.
     pub fn cells(&self) -> usize {
         self.cells

@@ -4,6 +4,7 @@
 
 pub mod cell_structure;
 pub mod grid;
+pub mod hash_collisions;
 pub mod neighbor_list;
 
 pub use cell_structure::CellStructure;
@@ -56,6 +57,7 @@ impl NeighborSearch {
         &neighbor_list::neighbor_pass,
         &neighbor_list::max_count,
         &neighbor_list::compact_neighbors,
+        &hash_collisions::hash_collision_count,
     ];
 
     /// A search over the domain `[lo, hi]` (particles outside it are clamped into the
@@ -111,6 +113,19 @@ impl NeighborSearch {
             pairs: self.list.pairs(),
             cell_size: self.cells.grid().map_or(0.0, |g| g.cell_size),
         }
+    }
+
+    /// Occupied cells of the last build that share a hash bucket with another cell.
+    pub fn hash_collisions(&self, backend: &mut dyn Backend, set: &ParticleSet) -> Result<u32, NeighborError> {
+        let Some(hashes) = self.cells.sorted_hashes() else {
+            return Ok(0);
+        };
+        Ok(KernelLaunch::new(&hash_collisions::hash_collision_count, set)
+            .count(self.cells.cells())
+            .buffer("hash", hashes)
+            .run(backend)?
+            .as_u32()
+            .unwrap_or(0))
     }
 
     /// Free the device buffers of the search.

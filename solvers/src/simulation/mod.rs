@@ -7,6 +7,7 @@ pub mod pressure_solver;
 pub use iisph_solver::Iisph;
 pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
 
+use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistanceSizing};
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
 use crate::neighbors::{NeighborError, NeighborSearch};
@@ -31,6 +32,8 @@ pub enum SimulationError {
     Unsupported(String),
     #[error(transparent)]
     Scene(#[from] adasph_runtime::scene::SceneError),
+    #[error("adaptivity: {0}")]
+    Adaptivity(#[from] AdaptivityError),
 }
 
 impl From<adasph_runtime::FieldError> for SimulationError {
@@ -61,6 +64,13 @@ pub struct StepStats {
     pub kinetic_energy: f64,
     pub escaped: u32,
     pub max_speed: f64,
+    /// What the step's adaptation did (zeros without adaptivity, whose min/max mass are the
+    /// uniform particle mass).
+    pub adapt: AdaptStats,
+    /// Levels of the neighbour search's cell structure.
+    pub levels: u32,
+    /// Occupied cells sharing a hash bucket with another cell.
+    pub hash_collisions: u32,
 }
 
 impl StepStats {
@@ -79,6 +89,14 @@ impl StepStats {
             self.density_error_max_percent,
             self.kinetic_energy,
             self.escaped as f64,
+            self.adapt.splits as f64,
+            self.adapt.merges as f64,
+            self.adapt.shares as f64,
+            self.adapt.blending as f64,
+            self.adapt.min_mass,
+            self.adapt.max_mass,
+            self.levels as f64,
+            self.hash_collisions as f64,
         ]
     }
 }
@@ -142,6 +160,9 @@ pub struct Simulation {
     boundary: Box<dyn BoundaryModel>,
     solver: Box<dyn PressureSolver>,
     viscosity: Option<&'static KernelMeta>,
+    adaptivity: Option<Adaptivity>,
+    /// The uniform particle mass, for the min/max mass columns without adaptivity.
+    particle_mass: f64,
     time: f64,
     step: u64,
     dt_previous: f64,
@@ -253,17 +274,72 @@ impl Simulation {
         if scene.periodic.contains(&true) {
             plan.add_module("periodic", PERIODIC_KERNELS)?;
         }
+        let finest_mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
+        let adaptivity = match &scene.adaptivity {
+            Some(spec) => {
+                let spacing = scene.particle_spacing;
+                let sizing = SurfaceDistanceSizing {
+                    finest_mass,
+                    finest_spacing: spacing,
+                    finest_support: h,
+                    coarsening_distance: spec.coarsening_distance_or_default(h),
+                    grading: spec.grading,
+                    spacing_ratio_max: spec.spacing_ratio_max(dim),
+                    distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
+                };
+                let a = Adaptivity::new(
+                    b,
+                    spec,
+                    Box::new(sizing),
+                    scene.kernel,
+                    scene.support_factor,
+                    rho0,
+                    finest_mass,
+                    h,
+                )?;
+                plan.add_module("adaptivity", &a.kernels())?;
+                for (name, _) in a.initial_fields() {
+                    plan.initialise(name, ElemType::Real)?;
+                }
+                Some(a)
+            }
+            None => None,
+        };
         plan.validate()?;
 
-        let x = scene.fluid_positions();
-        let v = scene.fluid_velocities();
+        // An adaptive scene samples its blocks at the initial spacing, which the adaptation
+        // then refines near the surface.
+        let initial_spacing = scene
+            .adaptivity
+            .as_ref()
+            .and_then(|a| a.initial_spacing)
+            .unwrap_or(scene.particle_spacing);
+        let sampled = if initial_spacing == scene.particle_spacing {
+            scene.clone()
+        } else {
+            Scene {
+                particle_spacing: initial_spacing,
+                ..scene.clone()
+            }
+        };
+        let x = sampled.fluid_positions();
+        let v = sampled.fluid_velocities();
         let n = x.len() / dim as usize;
-        let fluid = ParticleSet::allocate(b, &plan, n)?;
+        let fluid = match adaptivity {
+            Some(_) => ParticleSet::allocate_with_capacity(b, &plan, n, 2 * n)?,
+            None => ParticleSet::allocate(b, &plan, n)?,
+        };
         fluid.upload(b, "x", &HostData::Vec(x))?;
         fluid.upload(b, "v", &HostData::Vec(v.clone()))?;
-        let mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
+        let initial_support = scene.support_factor * initial_spacing;
+        let mass = lattice_mass(scene.kernel, dim, initial_spacing, initial_support, rho0);
         fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
-        fluid.upload(b, "h", &HostData::Real(vec![h; n]))?;
+        fluid.upload(b, "h", &HostData::Real(vec![initial_support; n]))?;
+        if let Some(a) = &adaptivity {
+            for (name, value) in a.initial_fields() {
+                fluid.fill(b, name, adasph_runtime::ParamValue::Real(value))?;
+            }
+        }
         // The search grid reaches beyond the domain (escaping particles keep exact
         // neighbours), except along a periodic axis, whose cells tile the period. The search
         // sets the fluid's `period` parameter on every update, before any pair kernel runs.
@@ -281,6 +357,8 @@ impl Simulation {
             boundary,
             solver,
             viscosity,
+            adaptivity,
+            particle_mass: mass,
             time: 0.0,
             step: 0,
             dt_previous: 0.0,
@@ -337,6 +415,9 @@ impl Simulation {
         if self.scene.periodic.contains(&true) {
             m.push(("periodic".to_string(), PERIODIC_KERNELS.to_vec()));
         }
+        if let Some(a) = &self.adaptivity {
+            m.push(("adaptivity".to_string(), a.kernels()));
+        }
         m
     }
     pub fn memory_report(&self) -> MemoryReport {
@@ -375,6 +456,9 @@ impl Simulation {
         KernelLaunch::new(&fluid_density, &self.fluid)
             .neighbors(None, nb)
             .run(self.backend.as_mut())?;
+        if let Some(a) = &self.adaptivity {
+            a.blend_density(self.backend.as_mut(), &self.fluid)?;
+        }
         let count = n.max(1) as f64;
         let density_error_percent = 100.0 * self.reduce_real(&compression_sum, Some(rho0))? / count;
         let density_error_max_percent = 100.0 * self.reduce_real(&compression_max, Some(rho0))?.max(0.0);
@@ -441,6 +525,9 @@ impl Simulation {
             };
             l.run(b)?;
         }
+        if let Some(a) = &self.adaptivity {
+            a.add_blend_viscosity(b, &self.fluid, nb, dt)?;
+        }
         if self.scene.viscosity.walls == WallFriction::NoSlip {
             self.boundary.add_friction(
                 b,
@@ -473,6 +560,14 @@ impl Simulation {
                 .run(b)?;
         }
         self.boundary.after_advance(b, &self.fluid)?;
+        let adapt = match &mut self.adaptivity {
+            Some(a) => a.adapt(b, &mut self.fluid, nb)?,
+            None => AdaptStats {
+                min_mass: self.particle_mass,
+                max_mass: self.particle_mass,
+                ..AdaptStats::default()
+            },
+        };
 
         self.time += dt;
         self.step += 1;
@@ -493,11 +588,12 @@ impl Simulation {
             });
         }
         let fluid_mass = self.fluid_mass()?;
+        let hash_collisions = self.search.hash_collisions(self.backend.as_mut(), &self.fluid)?;
         Ok(StepStats {
             step: self.step,
             time: self.time,
             dt,
-            particles: n,
+            particles: self.fluid.len(),
             fluid_mass,
             pressure_iterations: pressure.iterations,
             divergence_iterations: divergence.iterations,
@@ -507,6 +603,9 @@ impl Simulation {
             kinetic_energy: kinetic,
             escaped,
             max_speed: v_max,
+            adapt,
+            levels: 1,
+            hash_collisions,
         })
     }
 
@@ -556,7 +655,10 @@ impl Simulation {
         let (len, fields) = c
             .set("fluid")
             .ok_or_else(|| SimulationError::Checkpoint("no fluid set".into()))?;
-        if len != self.fluid.len() {
+        if len != self.fluid.len() && self.adaptivity.is_some() {
+            self.fluid.reserve(self.backend.as_mut(), len)?;
+            self.fluid.set_len(len)?;
+        } else if len != self.fluid.len() {
             return Err(SimulationError::Checkpoint(format!(
                 "the checkpoint has {len} fluid particles, the scene {}",
                 self.fluid.len()

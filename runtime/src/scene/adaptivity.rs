@@ -1,0 +1,84 @@
+//! The scene's `adaptivity` object: spatially adaptive resolution (Winchenbach, Hochstetter &
+//! Kolb 2017). Its presence enables the module; every key has a default.
+
+use serde::Deserialize;
+
+/// How a particle is split into children (Winchenbach & Kolb 2021).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitPatternChoice {
+    /// Children on a regular arrangement with equal masses.
+    Regular,
+    /// Children positions and masses optimised a priori for the least density error.
+    #[default]
+    Optimised,
+}
+
+/// Adaptivity settings. Lengths are in metres; `None` picks the default from the finest
+/// particle spacing `s` (the scene's `particle_spacing`) and support radius `h`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields, expecting = "an adaptivity object")]
+pub struct AdaptivitySpec {
+    /// The largest particle volume as a multiple of the finest one (64).
+    pub alpha: f64,
+    /// The distance from the free surface below which every particle has the finest size
+    /// (default 3 h).
+    pub coarsening_distance: Option<f64>,
+    /// How fast the target spacing grows with the distance beyond `coarsening_distance`:
+    /// d(spacing) / d(distance), dimensionless (0.25).
+    pub grading: f64,
+    /// The surface distance is bounded by this value (default: where the target reaches
+    /// alpha, plus 2 h of the coarsest particles).
+    pub surface_distance_max: Option<f64>,
+    /// The spacing the fluid blocks are sampled at (default the finest spacing); coarser
+    /// sampling is refined near the surface in the first steps.
+    pub initial_spacing: Option<f64>,
+    /// Split pattern (default `optimised`).
+    pub split_pattern: SplitPatternChoice,
+    /// Steps over which a split or merged particle's density is blended from its parent's
+    /// (10).
+    pub blend_steps: u32,
+    /// XSPH coefficient of the viscosity that acts on blending particles, scaled by their
+    /// blending weight (0.2).
+    pub blend_viscosity: f64,
+    /// Adapt every this many steps (1).
+    pub every: u32,
+}
+
+impl Default for AdaptivitySpec {
+    fn default() -> Self {
+        AdaptivitySpec {
+            alpha: 64.0,
+            coarsening_distance: None,
+            grading: 0.25,
+            surface_distance_max: None,
+            initial_spacing: None,
+            split_pattern: SplitPatternChoice::Optimised,
+            blend_steps: 10,
+            blend_viscosity: 0.2,
+            every: 1,
+        }
+    }
+}
+
+impl AdaptivitySpec {
+    /// The coarsest spacing as a multiple of the finest: alpha^(1/d).
+    pub fn spacing_ratio_max(&self, dim: u32) -> f64 {
+        self.alpha.powf(1.0 / dim as f64)
+    }
+
+    /// `coarsening_distance` or its default, for finest support radius `h`.
+    pub fn coarsening_distance_or_default(&self, h: f64) -> f64 {
+        self.coarsening_distance.unwrap_or(3.0 * h)
+    }
+
+    /// `surface_distance_max` or its default: the distance where the target spacing reaches
+    /// the coarsest, plus two coarsest support radii.
+    pub fn surface_distance_max_or_default(&self, dim: u32, spacing: f64, h: f64) -> f64 {
+        self.surface_distance_max.unwrap_or_else(|| {
+            let ratio = self.spacing_ratio_max(dim);
+            let ramp = (ratio - 1.0) * spacing / self.grading.max(1e-9);
+            self.coarsening_distance_or_default(h) + ramp + 2.0 * ratio * h
+        })
+    }
+}

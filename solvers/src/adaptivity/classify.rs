@@ -1,0 +1,55 @@
+//! Classification of every particle against its target mass (Winchenbach, Hochstetter &
+//! Kolb 2017, Sec. 4.3), with hysteresis bands so that a particle just adapted is not
+//! adapted back: lambda = m / m_target.
+
+use adasph_runtime::kernel;
+
+/// The particle keeps its mass.
+pub const KEEP: u32 = 0;
+/// lambda > SPLIT_ABOVE: split into ceil(lambda) children (at most 16).
+pub const SPLIT: u32 = 1;
+/// SHARE_ABOVE < lambda <= SPLIT_ABOVE: give the excess mass to smaller neighbours.
+pub const SHARE: u32 = 2;
+/// lambda < MERGE_BELOW: merge with a neighbour.
+pub const MERGE: u32 = 3;
+
+/// A particle holding more than two targets is split: its children then hold 2/3 to 1 target.
+pub const SPLIT_ABOVE: f64 = 2.0;
+/// A particle 15 % above its target shares the excess: below that, the mass moved would not
+/// pay for the disturbance.
+pub const SHARE_ABOVE: f64 = 1.15;
+/// A particle below half its target merges: two such make at most one target.
+pub const MERGE_BELOW: f64 = 0.5;
+
+/// class_i from lambda_i; a particle still blending after its last adaptation neither merges
+/// nor shares (a split of a blending particle is allowed: refinement must keep up with an
+/// approaching surface).
+#[kernel]
+pub fn classify_particles(
+    m: Field<Real>,
+    target_mass: Field<Real>,
+    blend: Field<Real>,
+    split_above: Param<Real>,
+    share_above: Param<Real>,
+    merge_below: Param<Real>,
+    class: Out<u32>,
+) {
+    let lambda = m[i] / target_mass[i];
+    let mut c = 0u32;
+    if lambda > split_above {
+        c = 1u32;
+    } else if blend[i] <= 0.0 {
+        if lambda > share_above {
+            c = 2u32;
+        } else if lambda < merge_below {
+            c = 3u32;
+        }
+    }
+    class[i] = c;
+}
+
+/// The number of particles of class `which`.
+#[kernel(reduce = sum)]
+pub fn class_count(class: Field<u32>, which: Param<u32>) -> u32 {
+    select(class[i] == which, 1u32, 0u32)
+}

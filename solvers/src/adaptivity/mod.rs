@@ -1,0 +1,310 @@
+//! Spatial adaptivity (Winchenbach, Hochstetter & Kolb 2017; Winchenbach & Kolb 2021): every
+//! adaptation pass computes the sizing function, classifies the particles, merges, shares and
+//! splits them, and compacts the set, all as DSL kernels plus the backend's scan and gather,
+//! so the particle count changes on the device without a host round trip per particle.
+
+pub mod blending;
+pub mod classify;
+pub mod commit;
+pub mod merge;
+pub mod redistribute;
+pub mod sizing;
+pub mod split;
+pub mod surface_distance;
+
+pub use sizing::{SizingContext, SizingFunction, SurfaceDistanceSizing};
+
+use crate::neighbors::cell_structure::Scratch;
+use crate::split_patterns::{PatternError, PatternKind, pattern_table};
+use adasph_runtime::scene::{AdaptivitySpec, SplitPatternChoice};
+use adasph_runtime::{
+    Backend, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError,
+    SphKernelKind,
+};
+use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count};
+use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
+use commit::{adapt_commit_mass, max_mass, min_mass, support_from_mass};
+use merge::merge_select;
+use redistribute::{gave_count, redistribute_apply, redistribution_weights};
+use split::{MAX_CHILDREN, place_children, split_count, successor_count, successor_sources};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AdaptivityError {
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    #[error(transparent)]
+    Pattern(#[from] PatternError),
+}
+
+impl From<adasph_runtime::BackendError> for AdaptivityError {
+    fn from(e: adasph_runtime::BackendError) -> Self {
+        AdaptivityError::Runtime(RuntimeError::Backend(e))
+    }
+}
+
+/// What one adaptation pass did (the stats.csv columns).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AdaptStats {
+    /// Particles split.
+    pub splits: u32,
+    /// Merges (each removes one particle).
+    pub merges: u32,
+    /// Particles that gave mass to their neighbours.
+    pub shares: u32,
+    /// Particles whose density is being blended.
+    pub blending: u32,
+    pub min_mass: f64,
+    pub max_mass: f64,
+}
+
+/// The fixed kernels of the module (the sizing function adds its own).
+pub const KERNELS: &[&KernelMeta] = &[
+    &classify_particles,
+    &class_count,
+    &merge_select,
+    &redistribution_weights,
+    &redistribute_apply,
+    &gave_count,
+    &adapt_commit_mass,
+    &support_from_mass,
+    &successor_count,
+    &successor_sources,
+    &place_children,
+    &split_count,
+    &apply_blend_density,
+    &blend_viscosity,
+    &blend_decay,
+    &blending_count,
+    &min_mass,
+    &max_mass,
+];
+
+/// The adaptivity module of one fluid set.
+pub struct Adaptivity {
+    sizing: Box<dyn SizingFunction>,
+    rest_density: f64,
+    support_ref: f64,
+    mass_ref: f64,
+    blend_rate: f64,
+    blend_viscosity: f64,
+    every: u32,
+    passes: u64,
+    initialised: bool,
+    pattern_offsets: BufferId,
+    pattern_fractions: BufferId,
+    first_successor: Scratch,
+    source: Scratch,
+    child: Scratch,
+}
+
+impl Adaptivity {
+    /// The module for a scene's `adaptivity` settings: `finest_mass` and `finest_support`
+    /// are the mass and support of a particle at the finest spacing, which every particle's
+    /// support follows (h = h_f (m / m_f)^(1/d)).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        backend: &mut dyn Backend,
+        spec: &AdaptivitySpec,
+        sizing: Box<dyn SizingFunction>,
+        kernel: SphKernelKind,
+        support_factor: f64,
+        rest_density: f64,
+        finest_mass: f64,
+        finest_support: f64,
+    ) -> Result<Self, AdaptivityError> {
+        let dim = backend.dim();
+        let kind = match spec.split_pattern {
+            SplitPatternChoice::Regular => PatternKind::Regular,
+            SplitPatternChoice::Optimised => PatternKind::Optimised,
+        };
+        let table = pattern_table(kind, dim, kernel, support_factor)?;
+        let pattern_offsets = backend.alloc(ElemType::Vec, table.mass_fractions.len())?;
+        backend.upload(pattern_offsets, &HostData::Vec(table.offsets.clone()))?;
+        let pattern_fractions = backend.alloc(ElemType::Real, table.mass_fractions.len())?;
+        backend.upload(pattern_fractions, &HostData::Real(table.mass_fractions.clone()))?;
+        Ok(Adaptivity {
+            sizing,
+            rest_density,
+            support_ref: finest_support,
+            mass_ref: finest_mass,
+            blend_rate: 1.0 / spec.blend_steps.max(1) as f64,
+            blend_viscosity: spec.blend_viscosity,
+            every: spec.every.max(1),
+            passes: 0,
+            initialised: false,
+            pattern_offsets,
+            pattern_fractions,
+            first_successor: Scratch::default(),
+            source: Scratch::default(),
+            child: Scratch::default(),
+        })
+    }
+
+    /// Every kernel the module launches, the sizing function's included.
+    pub fn kernels(&self) -> Vec<&'static KernelMeta> {
+        let mut k = KERNELS.to_vec();
+        k.extend(self.sizing.kernels());
+        k
+    }
+
+    /// Fields the host initialises, with their initial value.
+    pub fn initial_fields(&self) -> Vec<(&'static str, f64)> {
+        self.sizing.initial_fields()
+    }
+
+    /// The blended density, after the density summation.
+    pub fn blend_density(&self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
+        KernelLaunch::new(&apply_blend_density, fluid).run(backend)?;
+        Ok(())
+    }
+
+    /// The blending particles' viscosity, with the other non-pressure accelerations.
+    pub fn add_blend_viscosity(
+        &self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        neighbors: NeighborBuffers,
+        dt: f64,
+    ) -> Result<(), RuntimeError> {
+        if self.blend_viscosity > 0.0 {
+            KernelLaunch::new(&blend_viscosity, fluid)
+                .neighbors(None, neighbors)
+                .real("coefficient", self.blend_viscosity)
+                .real("dt", dt)
+                .run(backend)?;
+        }
+        Ok(())
+    }
+
+    /// One adaptation pass at the end of a step: `neighbors` are the step's lists (the set
+    /// has not been reordered since). The set's particle count changes.
+    pub fn adapt(
+        &mut self,
+        backend: &mut dyn Backend,
+        fluid: &mut ParticleSet,
+        neighbors: NeighborBuffers,
+    ) -> Result<AdaptStats, AdaptivityError> {
+        KernelLaunch::new(&blend_decay, fluid)
+            .real("rate", self.blend_rate)
+            .run(backend)?;
+        self.passes += 1;
+        let mut stats = AdaptStats::default();
+        if (self.passes - 1) % self.every as u64 == 0 {
+            self.sizing.compute(
+                backend,
+                &SizingContext {
+                    fluid,
+                    neighbors,
+                    rest_density: self.rest_density,
+                    first: !self.initialised,
+                },
+            )?;
+            self.initialised = true;
+            self.pass(backend, fluid, neighbors, &mut stats)?;
+        }
+        let count = |k: &'static KernelMeta, b: &mut dyn Backend, f: &ParticleSet| -> Result<u32, RuntimeError> {
+            Ok(KernelLaunch::new(k, f).run(b)?.as_u32().unwrap_or(0))
+        };
+        stats.blending = count(&blending_count, backend, fluid)?;
+        let real = |k: &'static KernelMeta, b: &mut dyn Backend, f: &ParticleSet| -> Result<f64, RuntimeError> {
+            Ok(KernelLaunch::new(k, f).run(b)?.as_real().unwrap_or(f64::NAN))
+        };
+        stats.min_mass = real(&min_mass, backend, fluid)?;
+        stats.max_mass = real(&max_mass, backend, fluid)?;
+        Ok(stats)
+    }
+
+    fn support(&self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
+        KernelLaunch::new(&support_from_mass, fluid)
+            .real("support_ref", self.support_ref)
+            .real("mass_ref", self.mass_ref)
+            .run(backend)?;
+        Ok(())
+    }
+
+    fn pass(
+        &mut self,
+        backend: &mut dyn Backend,
+        fluid: &mut ParticleSet,
+        nb: NeighborBuffers,
+        stats: &mut AdaptStats,
+    ) -> Result<(), AdaptivityError> {
+        KernelLaunch::new(&classify_particles, fluid)
+            .real("split_above", SPLIT_ABOVE)
+            .real("share_above", SHARE_ABOVE)
+            .real("merge_below", MERGE_BELOW)
+            .run(backend)?;
+        let n = fluid.len();
+        let class_total = |which: u32, b: &mut dyn Backend, f: &ParticleSet| -> Result<u32, RuntimeError> {
+            Ok(KernelLaunch::new(&class_count, f)
+                .u32("which", which)
+                .run(b)?
+                .as_u32()
+                .unwrap_or(0))
+        };
+        if class_total(classify::MERGE, backend, fluid)? > 0 || class_total(classify::SHARE, backend, fluid)? > 0 {
+            KernelLaunch::new(&merge_select, fluid)
+                .neighbors(None, nb)
+                .u32("seed", self.passes as u32)
+                .run(backend)?;
+            KernelLaunch::new(&redistribution_weights, fluid)
+                .neighbors(None, nb)
+                .run(backend)?;
+            KernelLaunch::new(&redistribute_apply, fluid)
+                .neighbors(None, nb)
+                .run(backend)?;
+            let gave = |which: u32, b: &mut dyn Backend, f: &ParticleSet| -> Result<u32, RuntimeError> {
+                Ok(KernelLaunch::new(&gave_count, f)
+                    .u32("which", which)
+                    .run(b)?
+                    .as_u32()
+                    .unwrap_or(0))
+            };
+            stats.merges = gave(1, backend, fluid)?;
+            stats.shares = gave(2, backend, fluid)?;
+            KernelLaunch::new(&adapt_commit_mass, fluid).run(backend)?;
+            self.support(backend, fluid)?;
+        }
+        KernelLaunch::new(&successor_count, fluid)
+            .u32("max_children", MAX_CHILDREN)
+            .run(backend)?;
+        stats.splits = KernelLaunch::new(&split_count, fluid)
+            .run(backend)?
+            .as_u32()
+            .unwrap_or(0);
+        if stats.splits == 0 && stats.merges == 0 {
+            return Ok(());
+        }
+        let first = self.first_successor.ensure(backend, ElemType::U32, n + 1)?;
+        let successors = fluid.buffer("successors").expect("the adaptivity plan has `successors`");
+        let total = backend.exclusive_scan(successors, first, n)? as usize;
+        if total > fluid.capacity() {
+            fluid.reserve(backend, total + total / 2)?;
+        }
+        let source = self.source.ensure(backend, ElemType::U32, total)?;
+        let child = self.child.ensure(backend, ElemType::U32, total)?;
+        KernelLaunch::new(&successor_sources, fluid)
+            .buffer("first_successor", first)
+            .buffer("source", source)
+            .buffer("child", child)
+            .run(backend)?;
+        fluid.gather_all_into(backend, source, total)?;
+        KernelLaunch::new(&place_children, fluid)
+            .buffer("child", child)
+            .buffer("pattern_offsets", self.pattern_offsets)
+            .buffer("pattern_fractions", self.pattern_fractions)
+            .real("support_ref", self.support_ref)
+            .real("mass_ref", self.mass_ref)
+            .run(backend)?;
+        Ok(())
+    }
+
+    /// Free the module's device buffers.
+    pub fn release(&mut self, backend: &mut dyn Backend) {
+        backend.free(self.pattern_offsets);
+        backend.free(self.pattern_fractions);
+        self.first_successor.release(backend);
+        self.source.release(backend);
+        self.child.release(backend);
+    }
+}
