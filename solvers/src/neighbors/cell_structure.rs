@@ -45,6 +45,12 @@ pub fn write_cells(
     }
 }
 
+/// The keys of a coarser nested grid: a finer Morton key with its low `shift` bits dropped.
+#[kernel]
+pub fn shift_keys(finer: Array<u32>, shift: Param<u32>, key: Out<u32>) {
+    key[i] = finer[i] >> shift;
+}
+
 /// The hash of every occupied cell.
 #[kernel]
 pub fn hash_cells(cell_key: Array<u32>, shift: Param<u32>, hash: Out<u32>) {
@@ -136,12 +142,53 @@ impl CellStructure {
         grid: CellGrid,
     ) -> Result<(), RuntimeError> {
         let n = set.len();
+        if !self.prepare(backend, n, grid)? {
+            return Ok(());
+        }
+        let keys = self.keys.get();
+        let perm = self.perm.get();
+        KernelLaunch::new(&cell_keys, set)
+            .vec("origin", grid.origin)
+            .vec("cell_size", grid.cell_extent)
+            .vec("grid_max", grid.grid_max)
+            .buffer("key", keys)
+            .run(backend)?;
+        backend.sort_by_key(keys, perm, n, grid.key_bits())?;
+        set.gather_all(backend, perm)?;
+        self.index_sorted(backend, set)
+    }
+
+    /// The cells and hash table of `grid` for a set already sorted by the keys of a finer
+    /// grid nested in it (Winchenbach & Kolb 2019): `grid`'s keys are `finer_keys >> shift`,
+    /// which that order already sorts, so nothing is reordered. The multi-level search builds
+    /// its coarsest level this way for the callers of a single-level structure.
+    pub fn build_nested(
+        &mut self,
+        backend: &mut dyn Backend,
+        set: &ParticleSet,
+        grid: CellGrid,
+        finer_keys: BufferId,
+        shift: u32,
+    ) -> Result<(), RuntimeError> {
+        if !self.prepare(backend, set.len(), grid)? {
+            return Ok(());
+        }
+        KernelLaunch::new(&shift_keys, set)
+            .buffer("finer", finer_keys)
+            .u32("shift", shift)
+            .buffer("key", self.keys.get())
+            .run(backend)?;
+        self.index_sorted(backend, set)
+    }
+
+    /// Size the per-particle buffers; an empty set gets an empty structure (returns false).
+    fn prepare(&mut self, backend: &mut dyn Backend, n: usize, grid: CellGrid) -> Result<bool, RuntimeError> {
         self.grid = Some(grid);
         self.particles = n;
-        let keys = self.keys.ensure(backend, ElemType::U32, n)?;
-        let perm = self.perm.ensure(backend, ElemType::U32, n)?;
-        let run_start = self.run_start.ensure(backend, ElemType::U32, n + 1)?;
-        let run_rank = self.run_rank.ensure(backend, ElemType::U32, n + 1)?;
+        self.keys.ensure(backend, ElemType::U32, n)?;
+        self.perm.ensure(backend, ElemType::U32, n)?;
+        self.run_start.ensure(backend, ElemType::U32, n + 1)?;
+        self.run_rank.ensure(backend, ElemType::U32, n + 1)?;
         if n == 0 {
             self.cells = 0;
             self.table_size = 2;
@@ -153,17 +200,17 @@ impl CellStructure {
             self.cell_hash.ensure(backend, ElemType::U32, 1)?;
             let buckets = self.bucket_begin.ensure(backend, ElemType::U32, 2)?;
             backend.fill(buckets, ParamValue::U32(EMPTY_BUCKET))?;
-            return Ok(());
+            return Ok(false);
         }
-        KernelLaunch::new(&cell_keys, set)
-            .vec("origin", grid.origin)
-            .vec("cell_size", grid.cell_extent)
-            .vec("grid_max", grid.grid_max)
-            .buffer("key", keys)
-            .run(backend)?;
-        backend.sort_by_key(keys, perm, n, grid.key_bits())?;
-        set.gather_all(backend, perm)?;
+        Ok(true)
+    }
 
+    /// Cells and hash table from the sorted keys in `keys`.
+    fn index_sorted(&mut self, backend: &mut dyn Backend, set: &ParticleSet) -> Result<(), RuntimeError> {
+        let n = set.len();
+        let keys = self.keys.get();
+        let run_start = self.run_start.get();
+        let run_rank = self.run_rank.get();
         KernelLaunch::new(&mark_runs, set)
             .buffer("key", keys)
             .buffer("run_start", run_start)

@@ -4,10 +4,12 @@
 
 pub mod cell_structure;
 pub mod grid;
+pub mod multilevel;
 pub mod neighbor_list;
 
 pub use cell_structure::CellStructure;
 pub use grid::{CellGrid, GridError};
+pub use multilevel::{LevelGrid, MultiLevelSearch, MultiLevelStats};
 pub use neighbor_list::NeighborList;
 
 use adasph_runtime::{
