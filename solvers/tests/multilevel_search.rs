@@ -179,7 +179,14 @@ fn check(
     })
 }
 
-fn on_all_backends(dim: u32, domain: ([f64; 3], [f64; 3]), periodic: [bool; 3], x: &[f64], h: &[f64], what: &str) -> Vec<Outcome> {
+fn on_all_backends(
+    dim: u32,
+    domain: ([f64; 3], [f64; 3]),
+    periodic: [bool; 3],
+    x: &[f64],
+    h: &[f64],
+    what: &str,
+) -> Vec<Outcome> {
     let mut out = Vec::new();
     for sel in BackendSelector::ALL {
         if let Some(o) = check(sel, dim, domain, periodic, x, h) {
@@ -200,9 +207,18 @@ fn on_all_backends(dim: u32, domain: ([f64; 3], [f64; 3]), periodic: [bool; 3], 
 const UNIT: ([f64; 3], [f64; 3]) = ([0.0; 3], [1.0; 3]);
 
 /// Uniform random positions in `[lo, hi]` and supports log-uniform in `[h_min, spread h_min]`.
-fn random_spread(rng: &mut SmallRng, dim: u32, n: usize, (lo, hi): ([f64; 3], [f64; 3]), h_min: f64, spread: f64) -> (Vec<f64>, Vec<f64>) {
+fn random_spread(
+    rng: &mut SmallRng,
+    dim: u32,
+    n: usize,
+    (lo, hi): ([f64; 3], [f64; 3]),
+    h_min: f64,
+    spread: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let d = dim as usize;
-    let x = (0..n * d).map(|c| lo[c % d] + (hi[c % d] - lo[c % d]) * rng.random::<f64>()).collect();
+    let x = (0..n * d)
+        .map(|c| lo[c % d] + (hi[c % d] - lo[c % d]) * rng.random::<f64>())
+        .collect();
     let h = (0..n).map(|_| h_min * spread.powf(rng.random::<f64>())).collect();
     (x, h)
 }
@@ -255,7 +271,11 @@ fn fine_lattice_next_to_coarse_lattice_matches_brute_force() {
             .collect();
         for o in on_all_backends(dim, ([0.0; 3], hi_all), [false; 3], &x, &h, "fine | coarse") {
             assert!(o.levels >= 4, "1:10: at least 4 levels, got {}", o.levels);
-            assert!(o.handed_over > n_fine / 10, "many pairs straddle the levels: {}", o.handed_over);
+            assert!(
+                o.handed_over > n_fine / 10,
+                "many pairs straddle the levels: {}",
+                o.handed_over
+            );
         }
     }
 }
@@ -286,17 +306,27 @@ fn uniform_support_is_one_level_with_the_single_level_lists() {
             assert_eq!(multi.stats().pairs, single.stats().pairs, "{sel} {dim}-D");
             assert_eq!(multi.cells().cells(), single.cells().cells(), "{sel} {dim}-D");
             // The same particles, compared through their positions (distinct in random data).
-            let at = |l: &Lists, i: usize| -> Vec<u64> { l.x[i * d..(i + 1) * d].iter().map(|c| c.to_bits()).collect() };
+            let at =
+                |l: &Lists, i: usize| -> Vec<u64> { l.x[i * d..(i + 1) * d].iter().map(|c| c.to_bits()).collect() };
             let single_index: HashMap<Vec<u64>, usize> = (0..n).map(|i| (at(&single_lists, i), i)).collect();
             for i in 0..n {
                 let si = single_index[&at(&multi_lists, i)];
-                let mut mapped: Vec<Vec<u64>> = multi_lists.lists[i].iter().map(|&j| at(&multi_lists, j as usize)).collect();
-                let mut want: Vec<Vec<u64>> = single_lists.lists[si].iter().map(|&j| at(&single_lists, j as usize)).collect();
+                let mut mapped: Vec<Vec<u64>> = multi_lists.lists[i]
+                    .iter()
+                    .map(|&j| at(&multi_lists, j as usize))
+                    .collect();
+                let mut want: Vec<Vec<u64>> = single_lists.lists[si]
+                    .iter()
+                    .map(|&j| at(&single_lists, j as usize))
+                    .collect();
                 mapped.sort();
                 want.sort();
                 assert_eq!(mapped, want, "{sel} {dim}-D: particle {i}'s neighbours");
             }
-            eprintln!("{sel} {dim}-D uniform: {} pairs, as the single-level search", multi.stats().pairs);
+            eprintln!(
+                "{sel} {dim}-D uniform: {} pairs, as the single-level search",
+                multi.stats().pairs
+            );
             multi.release(b);
             single.release(b);
         }
@@ -382,7 +412,13 @@ fn single_level_candidates(dim: u32, (lo, hi): ([f64; 3], [f64; 3]), x: &[f64], 
         *population.entry(cell(i)).or_default() += 1;
     }
     let offsets: Vec<[i64; 3]> = (0..3usize.pow(dim))
-        .map(|k| [k as i64 % 3 - 1, (k as i64 / 3) % 3 - 1, if d == 3 { k as i64 / 9 - 1 } else { 0 }])
+        .map(|k| {
+            [
+                k as i64 % 3 - 1,
+                (k as i64 / 3) % 3 - 1,
+                if d == 3 { k as i64 / 9 - 1 } else { 0 },
+            ]
+        })
         .collect();
     let total: usize = (0..h.len())
         .map(|i| {
@@ -400,70 +436,132 @@ fn single_level_candidates(dim: u32, (lo, hi): ([f64; 3], [f64; 3]), x: &[f64], 
     total as f64 / h.len() as f64
 }
 
+/// One configuration of the table: its spread, positions, supports and domain.
+struct Config {
+    spread: f64,
+    x: Vec<f64>,
+    h: Vec<f64>,
+    domain: ([f64; 3], [f64; 3]),
+}
+
+/// Print one table row per configuration (statistics of the multi-level search, candidates
+/// of the single-level one) and return (multi-level, single-level) mean candidates per
+/// listed neighbour, after checking the cells visited and the per-level figures.
+fn table(b: &mut dyn Backend, sel: BackendSelector, dim: u32, title: &str, configs: &[Config]) -> Vec<(f64, f64)> {
+    let stride = 3usize.pow(dim) as f64;
+    println!("{sel} {dim}-D, {title}:");
+    println!(
+        "  spread  particles  levels  in use  cells per level              collisions  cells visited mean/max  candidates mean (single-level)  neighbours mean  candidates/neighbour (single-level)"
+    );
+    let mut out = Vec::new();
+    for c in configs {
+        let n = c.h.len();
+        let mut set = make_set(b, &c.x, &c.h);
+        let mut search = MultiLevelSearch::new(dim, c.domain.0, c.domain.1).with_statistics(true);
+        search.update(b, &mut set).unwrap();
+        let s = search.stats();
+        let single = single_level_candidates(dim, c.domain, &c.x, &c.h);
+        let neighbours = s.pairs as f64 / n as f64;
+        println!(
+            "  1:{:<4}  {n:>9}  {:>6}  {:>6}  {:<27}  {:>10}  {:>9.2} / {:<11}  {:>9.1} ({:>9.1})           {:>9.1}        {:>6.2} ({:.2})",
+            c.spread,
+            s.levels,
+            s.levels_in_use,
+            format!("{:?}", s.occupied_cells_per_level),
+            s.hash_collisions,
+            s.mean_cells_visited,
+            s.max_cells_visited,
+            s.mean_candidates,
+            single,
+            neighbours,
+            s.mean_candidates / neighbours,
+            single / neighbours,
+        );
+        assert!(s.max_cells_visited as f64 <= stride, "{sel}: at most 3^d cells");
+        assert!(s.mean_cells_visited <= stride);
+        assert_eq!(s.particles_per_level.iter().sum::<usize>(), n);
+        assert_eq!(s.occupied_cells_per_level.iter().sum::<usize>(), s.occupied_cells);
+        assert!(s.hash_collisions <= s.occupied_cells);
+        out.push((s.mean_candidates / neighbours, single / neighbours));
+        search.release(b);
+        set.free(b);
+    }
+    out
+}
+
+/// A fine jittered lattice (spacing `fine`, h = 2 spacings) filling the unit box and a coarse
+/// one (spacing `spread` x `fine`) in a box of twice its size beside it along x.
+fn layered(dim: u32, fine: f64, spread: f64) -> Config {
+    let d = dim as usize;
+    let mut rng = SmallRng::seed_from_u64(47);
+    let unit = [1.0, 1.0, if d == 3 { 1.0 } else { 0.0 }];
+    let mut x = jittered_lattice(&mut rng, d, [0.0; 3], unit, fine);
+    let n_fine = x.len() / d;
+    let coarse = spread * fine;
+    let hi = [1.0 + (2.0 / coarse).round() * coarse, 1.0, 1.0];
+    x.extend(jittered_lattice(&mut rng, d, [1.0, 0.0, 0.0], hi, coarse));
+    let n = x.len() / d;
+    let h = (0..n).map(|p| 2.0 * if p < n_fine { fine } else { coarse }).collect();
+    Config {
+        spread,
+        x,
+        h,
+        domain: ([0.0; 3], hi),
+    }
+}
+
 #[test]
 fn cells_and_candidates_visited_stay_bounded_as_the_spread_grows() {
-    // Random positions, supports log-uniform in [h_min, s h_min]. Each particle visits at
-    // most 3^d cells of its own level, so its candidates scale with its own support; the
-    // single-level search's candidates scale with the largest support, (s)^d.
+    // (1) Random positions, supports log-uniform in [h_min, s h_min]; (2) a fine lattice
+    // beside a coarse one, supports 2 spacings, spacings 1:s (the density of an adaptive
+    // simulation, mass ratio s^d). Each particle visits at most 3^d cells of its own level,
+    // under twice its support wide (at 1:1 exactly its support), so its candidates per
+    // neighbour stay within 2^d of 1:1; the single-level search's grow with the spread.
+    let spreads = [1.0, 2.0, 5.0, 10.0];
     for dim in [2u32, 3] {
-        let stride = 3usize.pow(dim) as f64;
-        let (n, h_min) = if dim == 2 { (20_000, 0.01) } else { (20_000, 0.03) };
+        let (n, h_min, fine) = if dim == 2 {
+            (20_000, 0.01, 0.01)
+        } else {
+            (20_000, 0.03, 0.04)
+        };
+        let random: Vec<Config> = spreads
+            .iter()
+            .map(|&spread| {
+                let mut rng = SmallRng::seed_from_u64(43);
+                let (x, h) = random_spread(&mut rng, dim, n, UNIT, h_min, spread);
+                Config {
+                    spread,
+                    x,
+                    h,
+                    domain: UNIT,
+                }
+            })
+            .collect();
+        let lattices: Vec<Config> = spreads.iter().map(|&s| layered(dim, fine, s)).collect();
+        let bound = f64::from(1u32 << dim);
         for sel in BackendSelector::ALL {
             let Some(mut backend) = test_backend(sel, dim) else {
                 continue;
             };
             let b = backend.as_mut();
-            println!("{sel} {dim}-D, {n} random particles, h log-uniform in [h_min, spread h_min], h_min = {h_min}:");
-            println!(
-                "  spread  levels  in use  cells/level                 collisions  cells visited mean/max  candidates mean (single-level)  neighbours mean  candidates per neighbour (single-level)"
-            );
-            let mut per_neighbour = Vec::new();
-            let mut single_per_neighbour = Vec::new();
-            for spread in [1.0, 2.0, 5.0, 10.0] {
-                let mut rng = SmallRng::seed_from_u64(43);
-                let (x, h) = random_spread(&mut rng, dim, n, UNIT, h_min, spread);
-                let mut set = make_set(b, &x, &h);
-                let mut search = MultiLevelSearch::new(dim, UNIT.0, UNIT.1).with_statistics(true);
-                search.update(b, &mut set).unwrap();
-                let s = search.stats();
-                let single = single_level_candidates(dim, UNIT, &x, &h);
-                let neighbours = s.pairs as f64 / n as f64;
-                println!(
-                    "  1:{spread:<4}  {:>6}  {:>6}  {:<26}  {:>10}  {:>9.2} / {:<11}  {:>9.1} ({:>9.1})           {:>9.1}        {:>5.2} ({:.2})",
-                    s.levels,
-                    s.levels_in_use,
-                    format!("{:?}", s.occupied_cells_per_level),
-                    s.hash_collisions,
-                    s.mean_cells_visited,
-                    s.max_cells_visited,
-                    s.mean_candidates,
-                    single,
-                    neighbours,
-                    s.mean_candidates / neighbours,
-                    single / neighbours,
-                );
-                assert!(s.max_cells_visited as f64 <= stride, "{sel}: at most 3^d cells");
-                assert!(s.mean_cells_visited <= stride);
-                assert_eq!(s.particles_per_level.iter().sum::<usize>(), n);
-                assert_eq!(s.occupied_cells_per_level.iter().sum::<usize>(), s.occupied_cells);
-                assert!(s.hash_collisions <= s.occupied_cells);
-                per_neighbour.push(s.mean_candidates / neighbours);
-                single_per_neighbour.push(single / neighbours);
-                search.release(b);
-                set.free(b);
-            }
-            // Candidates per listed neighbour: bounded for the multi-level search (a particle's
-            // cells are under twice its support wide, at 1:1 exactly its support, so within
-            // 2^d of 1:1), growing with the spread for the single-level one.
-            let bound = f64::from(1u32 << dim) * per_neighbour[0];
-            for (k, &r) in per_neighbour.iter().enumerate() {
+            let title = format!("{n} random particles, h log-uniform in [{h_min}, {h_min} spread]");
+            let rows = table(b, sel, dim, &title, &random);
+            let title = format!("a lattice of spacing {fine} beside one of spacing {fine} spread, h = 2 spacings");
+            let layered_rows = table(b, sel, dim, &title, &lattices);
+            for rows in [rows, layered_rows] {
+                let first = rows[0].0;
+                for &(multi, _) in &rows {
+                    assert!(
+                        multi <= bound * first,
+                        "{sel} {dim}-D: candidates per neighbour {multi}, {first} at 1:1"
+                    );
+                }
+                let (multi, single) = rows[3];
                 assert!(
-                    r <= bound,
-                    "{sel} {dim}-D: candidates per neighbour {r} at step {k}, {} at 1:1",
-                    per_neighbour[0]
+                    single > 2.0 * multi,
+                    "{sel} {dim}-D: the single level pays more at 1:10"
                 );
             }
-            assert!(single_per_neighbour[3] > bound, "{sel} {dim}-D: the single level pays more");
         }
     }
 }

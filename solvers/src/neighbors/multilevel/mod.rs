@@ -15,10 +15,10 @@ pub mod pair_passes;
 
 pub use level_grid::{LevelGrid, MAX_LEVELS};
 
+use super::NeighborError;
 use super::cell_structure::{CellStructure, EMPTY_BUCKET, Scratch, write_buckets};
 use super::grid::{cell_keys, max_support};
 use super::neighbor_list::max_count;
-use super::NeighborError;
 use adasph_runtime::{
     Backend, BufferId, ElemType, KernelLaunch, KernelMeta, NeighborBuffers, PERIOD_PARAM, ParamValue, ParticleSet,
     RuntimeError,
