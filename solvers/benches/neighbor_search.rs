@@ -9,10 +9,15 @@
 //! update ends with a 4-byte readback so that the GPU's queued work is included. Run with
 //! `cargo bench -p adasph-solvers --bench neighbor_search`; each case prints one
 //! `neighbor-bench:` line with the median of the measured samples.
+//!
+//! Supports spread 1:10 (`spread_benches`): a fine jittered lattice (spacing dx, h = 2 dx)
+//! beside a coarse one (spacing 10 dx, h = 20 dx), 3-D, on `cpu`: the single-level search
+//! (cells of max h) against `MultiLevelSearch` (Winchenbach & Kolb 2019), one
+//! `neighbor-spread-bench:` line each.
 
 use adasph_backends::{create_backend, test_backend};
 use adasph_runtime::{Backend, BackendSelector, BufferId, ElemType, FieldPlan, HostData, ParticleSet};
-use adasph_solvers::neighbors::{CellGrid, CellStructure, NeighborList, NeighborSearch};
+use adasph_solvers::neighbors::{CellGrid, CellStructure, MultiLevelSearch, NeighborList, NeighborSearch};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -202,5 +207,90 @@ fn neighbor_benches(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, neighbor_benches);
+/// A fine jittered lattice of `fine` cells per axis (spacing DX, h = 2 DX) in [0, fine DX]^3
+/// and a coarse one (spacing 10 DX, h = 20 DX) beside it along x, twice as long.
+fn fine_beside_coarse(fine: usize) -> (Vec<f64>, Vec<f64>, [f64; 3]) {
+    let mut x = jittered_lattice([fine; 3]);
+    let n_fine = x.len() / 3;
+    let coarse = fine / 10;
+    let side = fine as f64 * DX;
+    for p in jittered_lattice([2 * coarse, coarse, coarse]).chunks(3) {
+        x.extend_from_slice(&[side + 10.0 * p[0], 10.0 * p[1], 10.0 * p[2]]);
+    }
+    let n = x.len() / 3;
+    let h = (0..n)
+        .map(|p| H_OVER_DX * DX * if p < n_fine { 1.0 } else { 10.0 })
+        .collect();
+    (x, h, [3.0 * side, side, side])
+}
+
+/// The update of either search on the 1:10 configuration, measured like `bench_case`.
+fn spread_case(c: &mut Criterion, multi: bool, fine: usize) {
+    let mut backend = create_backend(BackendSelector::Cpu, 3).unwrap();
+    let b = backend.as_mut();
+    let (x, h, hi) = fine_beside_coarse(fine);
+    let n = h.len();
+    let mut plan = FieldPlan::new("fluid");
+    plan.initialise("x", ElemType::Vec).unwrap();
+    plan.initialise("h", ElemType::Real).unwrap();
+    let mut set = ParticleSet::allocate(b, &plan, n).unwrap();
+    set.upload(b, "x", &HostData::Vec(x)).unwrap();
+    set.upload(b, "h", &HostData::Real(h)).unwrap();
+    let mut single = NeighborSearch::new(3, [0.0; 3], hi);
+    let mut multilevel = MultiLevelSearch::new(3, [0.0; 3], hi);
+    let mut update = |b: &mut dyn Backend, set: &mut ParticleSet| {
+        if multi {
+            multilevel.update(b, set).unwrap()
+        } else {
+            single.update(b, set).unwrap()
+        }
+    };
+    update(b, &mut set);
+    let samples = Samples::default();
+    let name = if multi { "multi-level" } else { "single-level" };
+    {
+        let mut group = c.benchmark_group("neighbor_search_spread_1_10/cpu");
+        group
+            .sample_size(SAMPLES)
+            .warm_up_time(Duration::from_secs(1))
+            .measurement_time(Duration::from_secs(3));
+        group.bench_function(format!("{name}/{n}"), |bench| {
+            bench.iter_custom(|iters| {
+                let t = Instant::now();
+                for _ in 0..iters {
+                    black_box(update(b, &mut set));
+                }
+                let e = t.elapsed();
+                samples.record(iters, e);
+                e
+            })
+        });
+        group.finish();
+    }
+    if let Some(t) = samples.median() {
+        let pairs = if multi {
+            multilevel.stats().pairs
+        } else {
+            single.stats().pairs
+        };
+        println!(
+            "neighbor-spread-bench: search={name} backend=cpu n={n} pairs/particle={:.2} median_ms={:.3} ns/particle={:.1} loadavg={}",
+            pairs as f64 / n as f64,
+            t * 1e3,
+            t * 1e9 / n as f64,
+            loadavg(),
+        );
+    }
+    single.release(b);
+    multilevel.release(b);
+    set.free(b);
+}
+
+fn spread_benches(c: &mut Criterion) {
+    for multi in [false, true] {
+        spread_case(c, multi, 40);
+    }
+}
+
+criterion_group!(benches, neighbor_benches, spread_benches);
 criterion_main!(benches);

@@ -337,7 +337,7 @@ fn uniform_support_is_one_level_with_the_single_level_lists() {
 fn periodic_axes_with_a_one_to_eight_spread_match_brute_force() {
     let mut rng = SmallRng::seed_from_u64(37);
     for dim in [2u32, 3] {
-        let n = if dim == 2 { 1500 } else { 1500 };
+        let n = 1500;
         let domain = ([0.0; 3], [1.0, 0.8, 0.6]);
         // h_max 0.16: every level tiles the shortest period (0.6) with at least 3 cells.
         let (x, h) = random_spread(&mut rng, dim, n, domain, 0.02, 8.0);
