@@ -288,7 +288,7 @@ fn spread_case(c: &mut Criterion, multi: bool, fine: usize) {
 
 fn spread_benches(c: &mut Criterion) {
     for multi in [false, true] {
-        spread_case(c, multi, 40);
+        spread_case(c, multi, 20);
     }
 }
 

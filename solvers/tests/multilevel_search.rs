@@ -170,6 +170,19 @@ fn check(
     let stats = search.stats();
     let listed: usize = lists.iter().map(Vec::len).sum();
     assert_eq!(stats.pairs, listed, "{sel}: the pair count is the list's length");
+    // `cells()`: the coarsest level, the single-level search's cells.
+    let mut single_set = make_set(b, x, h);
+    let mut single = NeighborSearch::new(dim, lo, hi).with_periodic(periodic);
+    single.update(b, &mut single_set).unwrap();
+    let (coarse, one) = (search.cells(), single.cells());
+    assert_eq!(
+        coarse.grid(),
+        one.grid(),
+        "{sel}: the coarsest level is the single-level grid"
+    );
+    assert_eq!(coarse.cells(), one.cells(), "{sel}: occupied coarsest cells");
+    assert_eq!(coarse.particles(), n);
+    single.release(b);
     search.release(b);
     Some(Outcome {
         pairs,
@@ -564,4 +577,27 @@ fn cells_and_candidates_visited_stay_bounded_as_the_spread_grows() {
             }
         }
     }
+}
+
+#[test]
+fn a_single_level_list_too_wide_for_rows_is_rebuilt() {
+    // 30,000 particles on a line, about 2,000 neighbours each: after the first update the
+    // single-level search's rows (n x 1.25 max count) exceed its 2^26 entries and its first
+    // pass runs without rows. That pass once bound one placeholder buffer as both `offsets`
+    // and the written `list`, a launch error on the second update (found by the 1:10 bench).
+    let n = 30_000;
+    let spacing = 1.0 / n as f64;
+    let x: Vec<f64> = (0..n).flat_map(|p| [(p as f64 + 0.5) * spacing, 0.5, 0.5]).collect();
+    let h = vec![1000.0 * spacing; n];
+    let mut backend = test_backend(BackendSelector::Cpu, 3).expect("the CPU backend");
+    let b = backend.as_mut();
+    let mut set = make_set(b, &x, &h);
+    let mut single = NeighborSearch::new(3, UNIT.0, UNIT.1);
+    let mut multi = MultiLevelSearch::new(3, UNIT.0, UNIT.1);
+    for _ in 0..2 {
+        single.update(b, &mut set).unwrap();
+        multi.update(b, &mut set).unwrap();
+        assert_eq!(single.stats().pairs, multi.stats().pairs);
+    }
+    assert!(single.stats().pairs > 1900 * n);
 }

@@ -211,6 +211,9 @@ pub struct NeighborList {
     rows: Scratch,
     list: Scratch,
     dummy: Scratch,
+    /// The `list` of the first pass when no rows are used (a written buffer may not also be
+    /// bound as `offsets`, which is `dummy` in that pass).
+    dummy_rows: Scratch,
     /// Entries per row of the first pass; grows when a particle has more neighbours.
     width: usize,
     pairs: usize,
@@ -260,7 +263,7 @@ impl NeighborList {
         let rows = if width > 0 {
             self.rows.ensure(backend, ElemType::U32, n * width)?
         } else {
-            dummy
+            self.dummy_rows.ensure(backend, ElemType::U32, 1)?
         };
         let launch = |write: bool, offsets, list| {
             KernelLaunch::new(&neighbor_pass, set)
@@ -318,6 +321,7 @@ impl NeighborList {
             &mut self.rows,
             &mut self.list,
             &mut self.dummy,
+            &mut self.dummy_rows,
         ] {
             s.release(backend);
         }

@@ -28,7 +28,7 @@ use level_cells::{
     write_level_cells,
 };
 use level_grid::{particle_levels, smallest_support};
-use pair_passes::{COUNT, EMIT, WRITE, count_sum, list_lengths, pair_pass, received_ranges};
+use pair_passes::{COUNT, EMIT, WRITE, count_total, list_lengths, pair_pass, received_ranges};
 
 /// Figures of the last build. The per-level figures, the collisions and the cells and
 /// candidates visited need reductions (a read-back each): they are measured only with
@@ -132,7 +132,7 @@ impl MultiLevelSearch {
         &super::cell_structure::hash_cells,
         &colliding_cells,
         &entries_equal,
-        &count_sum,
+        &count_total,
         &max_count,
     ];
 
@@ -230,6 +230,7 @@ impl MultiLevelSearch {
         self.stats = MultiLevelStats::default();
         if n == 0 {
             self.grid = None;
+            self.coarsest.release(backend);
             self.coarsest = CellStructure::new();
             let offsets = self.offsets.ensure(backend, ElemType::U32, 1)?;
             backend.fill(offsets, ParamValue::U32(0)).map_err(RuntimeError::from)?;
@@ -503,9 +504,9 @@ impl MultiLevelSearch {
         };
         let visited = self.visited.get();
         let candidates = self.candidates.get();
-        self.stats.mean_cells_visited = f64::from(reduce(backend, &count_sum, visited)?) / n as f64;
+        self.stats.mean_cells_visited = f64::from(reduce(backend, &count_total, visited)?) / n as f64;
         self.stats.max_cells_visited = reduce(backend, &max_count, visited)?;
-        self.stats.mean_candidates = f64::from(reduce(backend, &count_sum, candidates)?) / n as f64;
+        self.stats.mean_candidates = f64::from(reduce(backend, &count_total, candidates)?) / n as f64;
         self.stats.max_candidates = reduce(backend, &max_count, candidates)?;
         Ok(())
     }

@@ -124,8 +124,8 @@ pub fn list_lengths(own_count: Array<u32>, received: Array<u32>, count: Out<u32>
     count[i] = own_count[i] + received[2u32 * i + 1u32] - received[2u32 * i];
 }
 
-/// The sum of a count.
+/// The total of a count, as a `Real` (a u32 sum of candidates could wrap).
 #[kernel(reduce = sum)]
-pub fn count_sum(count: Field<u32>) -> u32 {
-    count[i]
+pub fn count_total(count: Field<u32>) -> Real {
+    to_real(count[i])
 }
