@@ -54,6 +54,11 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         &boundary::sdf::sdf_boundary_terms,
         &boundary::sdf::sdf_keep_out,
     ]);
+    for k in neighbors::MultiLevelSearch::KERNELS {
+        if !all.iter().any(|q| std::ptr::eq(*q, *k)) {
+            all.push(k);
+        }
+    }
     all.extend_from_slice(adaptivity::KERNELS);
     all.extend_from_slice(&[
         &adaptivity::surface_distance::surface_distance_step,

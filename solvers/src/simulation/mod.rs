@@ -1,6 +1,7 @@
 //! The time loop: a scene's fluid, its boundary model, pressure solver and non-pressure
 //! modules on one backend, advanced step by step with the per-step statistics.
 
+pub mod fluid_search;
 pub mod iisph_solver;
 pub mod pressure_solver;
 
@@ -11,6 +12,7 @@ use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistance
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
 use crate::neighbors::{NeighborError, NeighborSearch};
+use fluid_search::FluidSearch;
 use adasph_runtime::output::Checkpoint;
 use adasph_runtime::scene::{BoundaryMethod, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
@@ -156,7 +158,7 @@ pub struct Simulation {
     backend: Box<dyn Backend>,
     plan: FieldPlan,
     fluid: ParticleSet,
-    search: NeighborSearch,
+    search: FluidSearch,
     boundary: Box<dyn BoundaryModel>,
     solver: Box<dyn PressureSolver>,
     viscosity: Option<&'static KernelMeta>,
@@ -347,7 +349,7 @@ impl Simulation {
         let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
         let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
         Ok(Simulation {
-            search: NeighborSearch::new(dim, lo, hi).with_periodic(scene.periodic),
+            search: FluidSearch::new(dim, lo, hi, scene.periodic, scene.adaptivity.is_some()),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
             speed_of_sound,
             scene,
@@ -401,7 +403,13 @@ impl Simulation {
     /// The enabled modules and their kernels (the neighbour search's included).
     pub fn modules(&self) -> Vec<(String, Vec<&'static KernelMeta>)> {
         let mut m = vec![
-            ("neighbours".to_string(), NeighborSearch::KERNELS.to_vec()),
+            (
+                "neighbours".to_string(),
+                match self.search {
+                    FluidSearch::Single(_) => NeighborSearch::KERNELS.to_vec(),
+                    FluidSearch::MultiLevel(_) => crate::neighbors::MultiLevelSearch::KERNELS.to_vec(),
+                },
+            ),
             ("core".to_string(), CORE_KERNELS.to_vec()),
             (
                 format!("boundary ({})", self.boundary.name()),
@@ -588,7 +596,7 @@ impl Simulation {
             });
         }
         let fluid_mass = self.fluid_mass()?;
-        let hash_collisions = self.search.hash_collisions(self.backend.as_mut(), &self.fluid)?;
+        let (levels, hash_collisions) = self.search.levels_and_collisions(self.backend.as_mut(), &self.fluid)?;
         Ok(StepStats {
             step: self.step,
             time: self.time,
@@ -604,7 +612,7 @@ impl Simulation {
             escaped,
             max_speed: v_max,
             adapt,
-            levels: 1,
+            levels,
             hash_collisions,
         })
     }

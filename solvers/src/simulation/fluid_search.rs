@@ -1,0 +1,50 @@
+//! The fluid's neighbour search: single-level for uniform resolution, the multi-level
+//! structure (Winchenbach & Kolb 2019) where adaptivity spreads the supports.
+
+use crate::neighbors::{CellStructure, MultiLevelSearch, NeighborError, NeighborSearch};
+use adasph_runtime::{Backend, NeighborBuffers, ParticleSet};
+
+pub enum FluidSearch {
+    Single(NeighborSearch),
+    MultiLevel(Box<MultiLevelSearch>),
+}
+
+impl FluidSearch {
+    pub fn new(dim: u32, lo: [f64; 3], hi: [f64; 3], periodic: [bool; 3], multi_level: bool) -> Self {
+        if multi_level {
+            FluidSearch::MultiLevel(Box::new(
+                MultiLevelSearch::new(dim, lo, hi)
+                    .with_periodic(periodic)
+                    .with_statistics(true),
+            ))
+        } else {
+            FluidSearch::Single(NeighborSearch::new(dim, lo, hi).with_periodic(periodic))
+        }
+    }
+
+    pub fn update(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet) -> Result<NeighborBuffers, NeighborError> {
+        match self {
+            FluidSearch::Single(s) => s.update(backend, set),
+            FluidSearch::MultiLevel(s) => s.update(backend, set),
+        }
+    }
+
+    /// The single-level cell structure (the multi-level search's coarsest level).
+    pub fn cells(&self) -> &CellStructure {
+        match self {
+            FluidSearch::Single(s) => s.cells(),
+            FluidSearch::MultiLevel(s) => s.cells(),
+        }
+    }
+
+    /// Levels in use and hash collisions of the last build (the stats.csv columns).
+    pub fn levels_and_collisions(&self, backend: &mut dyn Backend, set: &ParticleSet) -> Result<(u32, u32), NeighborError> {
+        match self {
+            FluidSearch::Single(s) => Ok((1, s.hash_collisions(backend, set)?)),
+            FluidSearch::MultiLevel(s) => {
+                let st = s.stats();
+                Ok((st.levels_in_use, st.hash_collisions as u32))
+            }
+        }
+    }
+}

@@ -1,0 +1,348 @@
+//! Adaptivity's passes on a real particle set, on every backend: merging and sharing move
+//! mass and momentum without losing any (host sums in f64), splitting places the children at
+//! the pattern's offsets with its mass fractions and the support that follows their mass, the
+//! surface distance matches the geometric distance to a block's free faces, and a sizing
+//! function supplied by the caller (here a DSL kernel of this file) drives the passes.
+
+use adasph_backends::test_backend;
+use adasph_runtime::scene::{AdaptivitySpec, SplitPatternChoice};
+use adasph_runtime::{
+    Backend, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParamValue, ParticleSet,
+    RuntimeError, SphKernelKind, kernel,
+};
+use adasph_solvers::adaptivity::{Adaptivity, SizingContext, SizingFunction, SurfaceDistanceSizing};
+use adasph_solvers::neighbors::NeighborSearch;
+use adasph_solvers::simulation::lattice_mass;
+use adasph_solvers::split_patterns::{PatternKind, pattern_table};
+
+/// target_i = m_i * (left_ratio if x_i < split_x else right_ratio).
+#[kernel]
+pub fn target_by_region(
+    x: Field<Vec>,
+    m: Field<Real>,
+    split_x: Param<Real>,
+    left_ratio: Param<Real>,
+    right_ratio: Param<Real>,
+    target_mass: Out<Real>,
+) {
+    target_mass[i] = m[i] * select(component(x[i], 0) < split_x, left_ratio, right_ratio);
+}
+
+/// A caller's sizing function: a fixed mass ratio on either side of a plane.
+struct RegionSizing {
+    split_x: f64,
+    left_ratio: f64,
+    right_ratio: f64,
+}
+
+impl SizingFunction for RegionSizing {
+    fn name(&self) -> &'static str {
+        "region"
+    }
+    fn kernels(&self) -> Vec<&'static KernelMeta> {
+        vec![&target_by_region]
+    }
+    fn compute(&mut self, backend: &mut dyn Backend, ctx: &SizingContext<'_>) -> Result<(), RuntimeError> {
+        KernelLaunch::new(&target_by_region, ctx.fluid)
+            .real("split_x", self.split_x)
+            .real("left_ratio", self.left_ratio)
+            .real("right_ratio", self.right_ratio)
+            .run(backend)?;
+        Ok(())
+    }
+}
+
+const SPACING: f64 = 0.01;
+const REST_DENSITY: f64 = 1000.0;
+
+struct Setup {
+    backend: Box<dyn Backend>,
+    fluid: ParticleSet,
+    search: NeighborSearch,
+    adaptivity: Adaptivity,
+    mass: f64,
+    h: f64,
+}
+
+/// An `nx` x `ny` lattice at SPACING, moving with a velocity that varies per particle (so
+/// that momentum conservation is not trivially true), with the adaptivity module of `sizing`.
+fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunction>) -> Option<Setup> {
+    let mut backend = test_backend(sel, 2)?;
+    let b = backend.as_mut();
+    let h = 2.0 * SPACING;
+    let mass = lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY);
+    let spec = AdaptivitySpec {
+        split_pattern: SplitPatternChoice::Regular,
+        ..AdaptivitySpec::default()
+    };
+    let adaptivity = Adaptivity::new(
+        b,
+        &spec,
+        sizing,
+        SphKernelKind::WendlandC4,
+        2.0,
+        REST_DENSITY,
+        mass,
+        h,
+    )
+    .unwrap();
+    let mut plan = FieldPlan::new("fluid");
+    for (name, ty) in [
+        ("x", ElemType::Vec),
+        ("v", ElemType::Vec),
+        ("m", ElemType::Real),
+        ("h", ElemType::Real),
+        ("rho", ElemType::Real),
+    ] {
+        plan.initialise(name, ty).unwrap();
+    }
+    for (name, _) in adaptivity.initial_fields() {
+        plan.initialise(name, ElemType::Real).unwrap();
+    }
+    plan.add_module("adaptivity", &adaptivity.kernels()).unwrap();
+    plan.validate().unwrap();
+    let n = nx * ny;
+    let fluid = ParticleSet::allocate_with_capacity(b, &plan, n, n).unwrap();
+    let mut x = Vec::new();
+    let mut v = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            x.extend_from_slice(&[(i as f64 + 0.5) * SPACING, (j as f64 + 0.5) * SPACING]);
+            v.extend_from_slice(&[0.1 + 0.01 * i as f64, -0.02 * j as f64]);
+        }
+    }
+    fluid.upload(b, "x", &HostData::Vec(x)).unwrap();
+    fluid.upload(b, "v", &HostData::Vec(v)).unwrap();
+    fluid.upload(b, "m", &HostData::Real(vec![mass; n])).unwrap();
+    fluid.upload(b, "h", &HostData::Real(vec![h; n])).unwrap();
+    fluid.fill(b, "rho", ParamValue::Real(REST_DENSITY)).unwrap();
+    for (name, value) in adaptivity.initial_fields() {
+        fluid.fill(b, name, ParamValue::Real(value)).unwrap();
+    }
+    let lo = [-1.0, -1.0, 0.0];
+    let hi = [2.0, 2.0, 0.0];
+    Some(Setup {
+        backend,
+        fluid,
+        search: NeighborSearch::new(2, lo, hi),
+        adaptivity,
+        mass,
+        h,
+    })
+}
+
+fn real(set: &ParticleSet, b: &mut dyn Backend, name: &str) -> Vec<f64> {
+    set.download(b, name).unwrap().as_real().unwrap().to_vec()
+}
+
+/// (total mass, total momentum), summed in f64 in a fixed order.
+fn totals(set: &ParticleSet, b: &mut dyn Backend) -> (f64, [f64; 2]) {
+    let m = real(set, b, "m");
+    let v = real(set, b, "v");
+    let mut order: Vec<usize> = (0..m.len()).collect();
+    order.sort_by(|a, c| m[*a].total_cmp(&m[*c]));
+    let mut mass = 0.0;
+    let mut p = [0.0; 2];
+    for k in order {
+        mass += m[k];
+        p[0] += m[k] * v[2 * k];
+        p[1] += m[k] * v[2 * k + 1];
+    }
+    (mass, p)
+}
+
+fn pass(s: &mut Setup) -> adasph_solvers::adaptivity::AdaptStats {
+    let b = s.backend.as_mut();
+    let nb = s.search.update(b, &mut s.fluid).unwrap();
+    s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap()
+}
+
+/// Relative rounding allowance of a backend's scalar.
+fn tolerance(sel: BackendSelector) -> f64 {
+    if sel == BackendSelector::CpuF64 { 1e-12 } else { 2e-6 }
+}
+
+#[test]
+fn merging_removes_particles_and_conserves_mass_and_momentum() {
+    for sel in BackendSelector::ALL {
+        // Every particle wants 8 times its mass: all are merge candidates.
+        let sizing = RegionSizing {
+            split_x: 1e9,
+            left_ratio: 8.0,
+            right_ratio: 8.0,
+        };
+        let Some(mut s) = setup(sel, 20, 20, Box::new(sizing)) else {
+            continue;
+        };
+        let (m0, p0) = totals(&s.fluid, s.backend.as_mut());
+        let n0 = s.fluid.len();
+        let mut merges = 0;
+        for _ in 0..6 {
+            let st = pass(&mut s);
+            merges += st.merges as usize;
+            assert_eq!(st.splits, 0, "{sel}");
+            // Blending particles are held back: wait for the blend to end.
+            for _ in 0..10 {
+                let st = pass(&mut s);
+                merges += st.merges as usize;
+                assert_eq!(st.splits, 0, "{sel}");
+            }
+        }
+        let (m1, p1) = totals(&s.fluid, s.backend.as_mut());
+        let tol = tolerance(sel);
+        assert!(merges > 20, "{sel}: {merges} merges");
+        assert!(s.fluid.len() < n0, "{sel}: {} of {n0}", s.fluid.len());
+        assert!(((m1 - m0) / m0).abs() <= tol, "{sel}: mass {m0} -> {m1}");
+        for k in 0..2 {
+            assert!((p1[k] - p0[k]).abs() <= tol * 10.0 * p0[k].abs().max(1e-3), "{sel}: momentum {p0:?} -> {p1:?}");
+        }
+        // Mass went to neighbours: the largest particle grew, none was lost.
+        let m = real(&s.fluid, s.backend.as_mut(), "m");
+        assert!(m.iter().all(|&x| x > 0.0), "{sel}");
+        assert!(m.iter().cloned().fold(0.0, f64::max) > 1.5 * s.mass, "{sel}");
+        // Every support follows its mass.
+        let h = real(&s.fluid, s.backend.as_mut(), "h");
+        for (mi, hi) in m.iter().zip(&h) {
+            let want = s.h * (mi / s.mass).sqrt();
+            assert!((hi - want).abs() <= 1e-5 * want, "{sel}: h {hi} for m {mi}, want {want}");
+        }
+        eprintln!("{sel}: {merges} merges, {n0} -> {} particles", s.fluid.len());
+    }
+}
+
+#[test]
+fn sharing_moves_the_excess_to_smaller_neighbours() {
+    for sel in BackendSelector::ALL {
+        // Left half 30 % too heavy (share), right half 25 % too light (receivers).
+        let sizing = RegionSizing {
+            split_x: 0.1,
+            left_ratio: 1.0 / 1.3,
+            right_ratio: 1.0 / 0.75,
+        };
+        let Some(mut s) = setup(sel, 20, 10, Box::new(sizing)) else {
+            continue;
+        };
+        let (m0, p0) = totals(&s.fluid, s.backend.as_mut());
+        let st = pass(&mut s);
+        assert_eq!(st.splits + st.merges, 0, "{sel}: {st:?}");
+        // Only the givers next to the plane reach receivers (support 2 spacings).
+        assert!(st.shares >= 10, "{sel}: {st:?}");
+        let (m1, p1) = totals(&s.fluid, s.backend.as_mut());
+        let tol = tolerance(sel);
+        assert!(((m1 - m0) / m0).abs() <= tol, "{sel}: mass {m0} -> {m1}");
+        for k in 0..2 {
+            assert!((p1[k] - p0[k]).abs() <= tol * 10.0 * p0[k].abs().max(1e-3), "{sel}");
+        }
+        let x = real(&s.fluid, s.backend.as_mut(), "x");
+        let m = real(&s.fluid, s.backend.as_mut(), "m");
+        let giver_target = s.mass / 1.3;
+        let mut gave = 0;
+        for (k, mk) in m.iter().enumerate() {
+            if x[2 * k] < 0.1 {
+                // A giver keeps its target exactly, or is untouched.
+                let at_target = (mk - giver_target).abs() <= 1e-5 * s.mass;
+                assert!(at_target || (mk - s.mass).abs() <= 1e-6 * s.mass, "{sel}: giver mass {mk}");
+                gave += at_target as usize;
+            } else {
+                assert!(*mk >= s.mass * (1.0 - 1e-6), "{sel}: a receiver lost mass: {mk}");
+            }
+        }
+        assert_eq!(gave, st.shares as usize, "{sel}");
+    }
+}
+
+#[test]
+fn splitting_places_children_by_the_pattern() {
+    let table = pattern_table(PatternKind::Regular, 2, SphKernelKind::WendlandC4, 2.0).unwrap();
+    for sel in BackendSelector::ALL {
+        // Left column wants a quarter of its mass: lambda = 4, four children each.
+        let sizing = RegionSizing {
+            split_x: SPACING,
+            left_ratio: 0.25,
+            right_ratio: 1.0,
+        };
+        let Some(mut s) = setup(sel, 6, 5, Box::new(sizing)) else {
+            continue;
+        };
+        let (m0, p0) = totals(&s.fluid, s.backend.as_mut());
+        let x_before = real(&s.fluid, s.backend.as_mut(), "x");
+        let st = pass(&mut s);
+        assert_eq!(st.splits, 5, "{sel}: {st:?}");
+        assert_eq!(s.fluid.len(), 30 + 5 * 3, "{sel}");
+        let (m1, p1) = totals(&s.fluid, s.backend.as_mut());
+        let tol = tolerance(sel);
+        assert!(((m1 - m0) / m0).abs() <= tol, "{sel}: mass {m0} -> {m1}");
+        for k in 0..2 {
+            assert!((p1[k] - p0[k]).abs() <= tol * 10.0 * p0[k].abs().max(1e-3), "{sel}");
+        }
+        // Every parent of the left column appears as its 4 children at x_p + h o_c.
+        let x = real(&s.fluid, s.backend.as_mut(), "x");
+        let m = real(&s.fluid, s.backend.as_mut(), "m");
+        let h = real(&s.fluid, s.backend.as_mut(), "h");
+        let blend = real(&s.fluid, s.backend.as_mut(), "blend");
+        let first = 4 * 3 / 2 - 1;
+        let parents: Vec<[f64; 2]> = (0..30)
+            .map(|k| [x_before[2 * k], x_before[2 * k + 1]])
+            .filter(|p| p[0] < SPACING)
+            .collect();
+        assert_eq!(parents.len(), 5);
+        for p in &parents {
+            for c in 0..4 {
+                let o = &table.offsets[2 * (first + c)..2 * (first + c) + 2];
+                let want = [p[0] + s.h * o[0], p[1] + s.h * o[1]];
+                let found = (0..s.fluid.len()).find(|&k| {
+                    (x[2 * k] - want[0]).abs() < 1e-6 && (x[2 * k + 1] - want[1]).abs() < 1e-6
+                });
+                let k = found.unwrap_or_else(|| panic!("{sel}: no child at {want:?}"));
+                let mc = s.mass * table.mass_fractions[first + c];
+                assert!((m[k] - mc).abs() <= 1e-6 * s.mass, "{sel}: child mass {} want {mc}", m[k]);
+                let hc = s.h * (m[k] / s.mass).sqrt();
+                assert!((h[k] - hc).abs() <= 1e-5 * hc, "{sel}: child support {} want {hc}", h[k]);
+                assert_eq!(blend[k], 1.0, "{sel}: a child starts blending");
+            }
+        }
+    }
+}
+
+#[test]
+fn surface_distance_is_the_distance_to_the_free_faces() {
+    for sel in BackendSelector::ALL {
+        let (nx, ny) = (30, 30);
+        let h = 2.0 * SPACING;
+        let sizing = SurfaceDistanceSizing {
+            finest_mass: lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY),
+            finest_spacing: SPACING,
+            finest_support: h,
+            coarsening_distance: 1e9,
+            grading: 0.25,
+            spacing_ratio_max: 1.0,
+            distance_max: 0.2,
+        };
+        let Some(mut s) = setup(sel, nx, ny, Box::new(sizing)) else {
+            continue;
+        };
+        // The summed density of a block in free space: below the rest density at its faces.
+        let b = s.backend.as_mut();
+        let nb = s.search.update(b, &mut s.fluid).unwrap();
+        KernelLaunch::new(&adasph_solvers::density::density, &s.fluid)
+            .neighbors(None, nb)
+            .run(b)
+            .unwrap();
+        s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap();
+        let x = real(&s.fluid, s.backend.as_mut(), "x");
+        let d = real(&s.fluid, s.backend.as_mut(), "surface_distance");
+        let side = nx as f64 * SPACING;
+        let mut worst: f64 = 0.0;
+        for k in 0..d.len() {
+            let (px, py) = (x[2 * k], x[2 * k + 1]);
+            let face = px.min(py).min(side - px).min(side - py);
+            // Surface particles are the outer layer(s), half a spacing inside the face.
+            worst = worst.max((d[k] - (face - 0.5 * SPACING).max(0.0)).abs());
+        }
+        // Relaxation along neighbour links overestimates the straight distance by at most
+        // a fraction of the support; the surface layer is up to two spacings thick.
+        assert!(worst <= 2.0 * SPACING + 1e-6, "{sel}: worst deviation {worst}");
+        let centre = (0..d.len()).map(|k| d[k]).fold(0.0, f64::max);
+        assert!((centre - (0.5 * side - 0.5 * SPACING)).abs() <= 2.0 * SPACING, "{sel}: centre {centre}");
+    }
+}
