@@ -7,6 +7,7 @@ pub mod fluid;
 pub mod iisph;
 pub mod neighbors;
 pub mod simulation;
+pub mod split_patterns;
 pub mod wcsph;
 
 use adasph_runtime::KernelMeta;
