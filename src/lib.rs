@@ -9,6 +9,7 @@ pub use adasph_runtime as runtime;
 pub use adasph_solvers as solvers;
 
 pub mod bench;
+pub mod patterns;
 pub mod stress;
 pub mod validate;
 

@@ -92,6 +92,23 @@ enum Command {
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
     },
+    /// Optimise the split patterns of adaptive refinement (WK21) and compare them with the
+    /// regular ones: the data file (default solvers/data/split_patterns.json from the
+    /// repository) and patterns.md / patterns.csv (default out/patterns).
+    Patterns {
+        /// Folder for split_patterns.json, patterns.md and patterns.csv.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// 2 or 3 (default: both).
+        #[arg(long)]
+        dim: Option<u32>,
+        /// wendland_c4 or cubic_spline (default: both).
+        #[arg(long)]
+        kernel: Option<String>,
+        /// One number of children, 2 to 16 (default: all).
+        #[arg(long)]
+        n: Option<usize>,
+    },
     /// Write every kernel's WGSL (2-D and 3-D) and its SPIR-V, MSL, HLSL and GLSL translations.
     Shaders {
         /// Output folder (created if missing).
@@ -150,6 +167,7 @@ fn main() -> ExitCode {
         Some(Command::Shaders { out }) => write_shaders(&out),
         Some(Command::Stress { quick, out, scenes }) => stress(quick, out, scenes),
         Some(Command::Bench { quick, out }) => bench(quick, out),
+        Some(Command::Patterns { out, dim, kernel, n }) => patterns(out, dim, kernel, n),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -180,6 +198,30 @@ fn bench(quick: bool, out: PathBuf) -> Result<(), String> {
         "{} configurations, {failed} failed; bench.csv, bench.md and pareto.png in {}",
         report.rows.len(),
         options.out.display()
+    );
+    Ok(())
+}
+
+fn patterns(out: Option<PathBuf>, dim: Option<u32>, kernel: Option<String>, n: Option<usize>) -> Result<(), String> {
+    let mut options = adasph::patterns::PatternsOptions {
+        out,
+        n,
+        ..Default::default()
+    };
+    if let Some(d) = dim {
+        options.dims = vec![d];
+    }
+    if let Some(name) = kernel {
+        let k = adasph_solvers::split_patterns::kernel_from_name(&name)
+            .ok_or_else(|| format!("--kernel {name}: expected wendland_c4 or cubic_spline"))?;
+        options.kernels = vec![k];
+    }
+    let report = adasph::patterns::run(&options, &mut std::io::stdout()).map_err(|e| e.to_string())?;
+    println!(
+        "{} patterns into {}; patterns.md and patterns.csv in {}",
+        report.rows.len(),
+        report.data_file.display(),
+        report.table_folder.display()
     );
     Ok(())
 }
