@@ -10,6 +10,7 @@
 //!   a tetrahedron, n = 6 an octahedron, n = 8 the cube; any other n the spherical Fibonacci
 //!   points (z_c = 1 - (2c+1)/n, azimuth c times the golden angle), shifted so that their
 //!   centroid is the parent's centre.
+//!
 //! Every regular pattern keeps the centre of mass at the parent's.
 
 use super::SplitPattern;
