@@ -287,7 +287,12 @@ impl ParticleSet {
     /// Rebuild the set as `new_len` particles, `field[k] = old_field[perm[k]]` for
     /// `k < new_len` (every `perm[k]` below the old count): adaptivity's removal and
     /// duplication of particles in one pass. `new_len` must fit the capacity.
-    pub fn gather_all_into(&mut self, backend: &mut dyn Backend, perm: BufferId, new_len: usize) -> Result<(), RuntimeError> {
+    pub fn gather_all_into(
+        &mut self,
+        backend: &mut dyn Backend,
+        perm: BufferId,
+        new_len: usize,
+    ) -> Result<(), RuntimeError> {
         if new_len > self.capacity {
             return Err(RuntimeError::OverCapacity {
                 set: self.name.clone(),

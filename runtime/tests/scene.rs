@@ -957,3 +957,59 @@ fn error_divergence_min_iterations_above_max() {
         "20",
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// Adaptivity
+
+#[test]
+fn adaptivity_block_enables_the_module_with_defaults() {
+    let scene = load("dam_break_adaptive_2d.json", &[]);
+    let a = scene
+        .adaptivity
+        .as_ref()
+        .expect("the adaptive scene has an adaptivity block");
+    assert_eq!(scene.boundary.method, BoundaryMethod::Sdf);
+    assert_eq!(a.blend_steps, 10);
+    // alpha^(1/d): the coarsest spacing over the finest.
+    assert!((a.spacing_ratio_max(2) - a.alpha.sqrt()).abs() < 1e-12);
+    let h = scene.support_radius();
+    assert_eq!(a.coarsening_distance_or_default(h), 3.0 * h);
+    // Without the block there is no adaptivity; `--set` creates it.
+    assert!(load("dam_break_2d.json", &[]).adaptivity.is_none());
+    let set = load("hydrostatic_2d.json", &["boundary.method=sdf", "adaptivity.alpha=100"]);
+    assert_eq!(set.adaptivity.as_ref().map(|a| a.alpha), Some(100.0));
+}
+
+#[test]
+fn error_adaptivity_values() {
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.alpha=0.5"],
+        "adaptivity.alpha",
+        "0.5",
+    );
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.alpha=1e7"],
+        "adaptivity.alpha",
+        "10000000",
+    );
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.grading=-1"],
+        "adaptivity.grading",
+        "-1",
+    );
+    assert_error(&["boundary.method=sdf", "adaptivity.every=0"], "adaptivity.every", "0");
+    // Coarser than alpha allows (spacing 0.1, alpha 64 in 2-D: at most 0.8).
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.initial_spacing=0.9"],
+        "adaptivity.initial_spacing",
+        "0.9",
+    );
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.colour=1"],
+        "adaptivity.colour",
+        "1",
+    );
+    // Boundary particles carry one support: adaptive scenes need SDF walls.
+    let e = assert_error(&["adaptivity.alpha=16"], "boundary.method", "particles");
+    assert!(e.message.contains("sdf"), "{e}");
+}

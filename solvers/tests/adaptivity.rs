@@ -75,17 +75,7 @@ fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunct
         split_pattern: SplitPatternChoice::Regular,
         ..AdaptivitySpec::default()
     };
-    let adaptivity = Adaptivity::new(
-        b,
-        &spec,
-        sizing,
-        SphKernelKind::WendlandC4,
-        2.0,
-        REST_DENSITY,
-        mass,
-        h,
-    )
-    .unwrap();
+    let adaptivity = Adaptivity::new(b, &spec, sizing, SphKernelKind::WendlandC4, 2.0, REST_DENSITY, mass, h).unwrap();
     let mut plan = FieldPlan::new("fluid");
     for (name, ty) in [
         ("x", ElemType::Vec),
@@ -194,7 +184,10 @@ fn merging_removes_particles_and_conserves_mass_and_momentum() {
         assert!(s.fluid.len() < n0, "{sel}: {} of {n0}", s.fluid.len());
         assert!(((m1 - m0) / m0).abs() <= tol, "{sel}: mass {m0} -> {m1}");
         for k in 0..2 {
-            assert!((p1[k] - p0[k]).abs() <= tol * 10.0 * p0[k].abs().max(1e-3), "{sel}: momentum {p0:?} -> {p1:?}");
+            assert!(
+                (p1[k] - p0[k]).abs() <= tol * 10.0 * p0[k].abs().max(1e-3),
+                "{sel}: momentum {p0:?} -> {p1:?}"
+            );
         }
         // Mass went to neighbours: the largest particle grew, none was lost.
         let m = real(&s.fluid, s.backend.as_mut(), "m");
@@ -204,7 +197,10 @@ fn merging_removes_particles_and_conserves_mass_and_momentum() {
         let h = real(&s.fluid, s.backend.as_mut(), "h");
         for (mi, hi) in m.iter().zip(&h) {
             let want = s.h * (mi / s.mass).sqrt();
-            assert!((hi - want).abs() <= 1e-5 * want, "{sel}: h {hi} for m {mi}, want {want}");
+            assert!(
+                (hi - want).abs() <= 1e-5 * want,
+                "{sel}: h {hi} for m {mi}, want {want}"
+            );
         }
         eprintln!("{sel}: {merges} merges, {n0} -> {} particles", s.fluid.len());
     }
@@ -241,7 +237,10 @@ fn sharing_moves_the_excess_to_smaller_neighbours() {
             if x[2 * k] < 0.1 {
                 // A giver keeps its target exactly, or is untouched.
                 let at_target = (mk - giver_target).abs() <= 1e-5 * s.mass;
-                assert!(at_target || (mk - s.mass).abs() <= 1e-6 * s.mass, "{sel}: giver mass {mk}");
+                assert!(
+                    at_target || (mk - s.mass).abs() <= 1e-6 * s.mass,
+                    "{sel}: giver mass {mk}"
+                );
                 gave += at_target as usize;
             } else {
                 assert!(*mk >= s.mass * (1.0 - 1e-6), "{sel}: a receiver lost mass: {mk}");
@@ -290,14 +289,21 @@ fn splitting_places_children_by_the_pattern() {
             for c in 0..4 {
                 let o = &table.offsets[2 * (first + c)..2 * (first + c) + 2];
                 let want = [p[0] + s.h * o[0], p[1] + s.h * o[1]];
-                let found = (0..s.fluid.len()).find(|&k| {
-                    (x[2 * k] - want[0]).abs() < 1e-6 && (x[2 * k + 1] - want[1]).abs() < 1e-6
-                });
+                let found = (0..s.fluid.len())
+                    .find(|&k| (x[2 * k] - want[0]).abs() < 1e-6 && (x[2 * k + 1] - want[1]).abs() < 1e-6);
                 let k = found.unwrap_or_else(|| panic!("{sel}: no child at {want:?}"));
                 let mc = s.mass * table.mass_fractions[first + c];
-                assert!((m[k] - mc).abs() <= 1e-6 * s.mass, "{sel}: child mass {} want {mc}", m[k]);
+                assert!(
+                    (m[k] - mc).abs() <= 1e-6 * s.mass,
+                    "{sel}: child mass {} want {mc}",
+                    m[k]
+                );
                 let hc = s.h * (m[k] / s.mass).sqrt();
-                assert!((h[k] - hc).abs() <= 1e-5 * hc, "{sel}: child support {} want {hc}", h[k]);
+                assert!(
+                    (h[k] - hc).abs() <= 1e-5 * hc,
+                    "{sel}: child support {} want {hc}",
+                    h[k]
+                );
                 assert_eq!(blend[k], 1.0, "{sel}: a child starts blending");
             }
         }
@@ -343,6 +349,95 @@ fn surface_distance_is_the_distance_to_the_free_faces() {
         // a fraction of the support; the surface layer is up to two spacings thick.
         assert!(worst <= 2.0 * SPACING + 1e-6, "{sel}: worst deviation {worst}");
         let centre = (0..d.len()).map(|k| d[k]).fold(0.0, f64::max);
-        assert!((centre - (0.5 * side - 0.5 * SPACING)).abs() <= 2.0 * SPACING, "{sel}: centre {centre}");
+        assert!(
+            (centre - (0.5 * side - 0.5 * SPACING)).abs() <= 2.0 * SPACING,
+            "{sel}: centre {centre}"
+        );
+    }
+}
+
+#[test]
+fn particle_sets_grow_shrink_and_regather_within_their_capacity() {
+    for sel in BackendSelector::ALL {
+        let Some(mut backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        let b = backend.as_mut();
+        let mut plan = FieldPlan::new("fluid");
+        plan.initialise("x", ElemType::Vec).unwrap();
+        plan.initialise("m", ElemType::Real).unwrap();
+        let mut set = ParticleSet::allocate_with_capacity(b, &plan, 3, 4).unwrap();
+        assert_eq!((set.len(), set.capacity()), (3, 4));
+        set.upload(b, "x", &HostData::Vec(vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]))
+            .unwrap();
+        set.upload(b, "m", &HostData::Real(vec![1.0, 2.0, 3.0])).unwrap();
+        // Downloads give the particles, not the capacity.
+        assert_eq!(set.download(b, "m").unwrap(), HostData::Real(vec![1.0, 2.0, 3.0]));
+        // Particle 0 removed, particle 2 duplicated: 3 -> 4 particles in one gather.
+        let perm = b.alloc(ElemType::U32, 4).unwrap();
+        b.upload(perm, &HostData::U32(vec![1, 2, 2, 1])).unwrap();
+        set.gather_all_into(b, perm, 4).unwrap();
+        assert_eq!(set.len(), 4);
+        assert_eq!(set.download(b, "m").unwrap(), HostData::Real(vec![2.0, 3.0, 3.0, 2.0]));
+        assert_eq!(
+            set.download(b, "x").unwrap(),
+            HostData::Vec(vec![2.0, 3.0, 4.0, 5.0, 4.0, 5.0, 2.0, 3.0])
+        );
+        // Past the capacity: an error, nothing changed; reserve keeps the values.
+        assert!(matches!(
+            set.set_len(5),
+            Err(RuntimeError::OverCapacity {
+                want: 5,
+                capacity: 4,
+                ..
+            })
+        ));
+        set.reserve(b, 10).unwrap();
+        assert_eq!(set.capacity(), 10);
+        assert_eq!(set.download(b, "m").unwrap(), HostData::Real(vec![2.0, 3.0, 3.0, 2.0]));
+        set.set_len(2).unwrap();
+        assert_eq!(set.download(b, "m").unwrap(), HostData::Real(vec![2.0, 3.0]));
+    }
+}
+
+#[test]
+fn the_adaptive_dam_break_keeps_its_mass_while_it_adapts() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/dam_break_adaptive_2d.json");
+    for sel in BackendSelector::ALL {
+        // a/dx = 20 (the scene is a/dx = 60): seconds, and stable for these steps.
+        let scene = adasph_runtime::scene::Scene::load(
+            &path,
+            &[
+                "particle_spacing=0.0028575".to_string(),
+                "time.dt_max=0.001".to_string(),
+            ],
+        )
+        .unwrap();
+        let Some(backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        let mut sim = adasph_solvers::simulation::Simulation::with_backend(scene, backend).unwrap();
+        let m0 = sim.fluid_mass().unwrap();
+        let n0 = sim.particles();
+        let (mut merges, mut shares) = (0, 0);
+        for _ in 0..40 {
+            let st = sim.step().unwrap();
+            merges += st.adapt.merges;
+            shares += st.adapt.shares;
+            assert_eq!(st.escaped, 0, "{sel}");
+            assert!(st.levels >= 1, "{sel}");
+            assert!(
+                st.adapt.min_mass > 0.0 && st.adapt.max_mass >= st.adapt.min_mass,
+                "{sel}"
+            );
+            let drift = ((st.fluid_mass - m0) / m0).abs();
+            assert!(drift <= 1e-6, "{sel}: step {}: mass drift {drift:e}", st.step);
+        }
+        assert!(merges > 0, "{sel}: the interior coarsens");
+        assert!(sim.particles() < n0, "{sel}: {} of {n0}", sim.particles());
+        eprintln!(
+            "{sel}: {n0} -> {} particles, {merges} merges, {shares} shares",
+            sim.particles()
+        );
     }
 }

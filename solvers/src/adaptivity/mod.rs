@@ -276,7 +276,9 @@ impl Adaptivity {
             return Ok(());
         }
         let first = self.first_successor.ensure(backend, ElemType::U32, n + 1)?;
-        let successors = fluid.buffer("successors").expect("the adaptivity plan has `successors`");
+        let successors = fluid
+            .buffer("successors")
+            .expect("the adaptivity plan has `successors`");
         let total = backend.exclusive_scan(successors, first, n)? as usize;
         if total > fluid.capacity() {
             fluid.reserve(backend, total + total / 2)?;

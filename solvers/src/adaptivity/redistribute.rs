@@ -30,7 +30,11 @@ pub fn given_mass(m: Real, target: Real, class: u32, merging: u32) -> Real {
 /// last adaptation; adapting it again would keep the solver from ever seeing its real one).
 #[func]
 pub fn receiver(m: Real, target: Real, class: u32, merging: u32, blend: Real) -> u32 {
-    select(merging == 0u32 && (class == 0u32 || class == 3u32) && m < target && blend <= 0.0, 1u32, 0u32)
+    select(
+        merging == 0u32 && (class == 0u32 || class == 3u32) && m < target && blend <= 0.0,
+        1u32,
+        0u32,
+    )
 }
 
 /// D_i = sum over receivers j of W_ij (m_target_j - m_j) and the receivers' total deficit
@@ -70,7 +74,11 @@ pub fn redistribution_weights(
 /// they can take all of its mass without exceeding their targets in sum.
 #[func]
 pub fn gives(g: Real, weights: Real, deficit: Real, merging: u32) -> u32 {
-    select(g > 0.0 && weights > 0.0 && (merging == 0u32 || g <= deficit), 1u32, 0u32)
+    select(
+        g > 0.0 && weights > 0.0 && (merging == 0u32 || g <= deficit),
+        1u32,
+        0u32,
+    )
 }
 
 /// The redistributed state: a giver keeps m - g_i (0 when merging: it is removed); a

@@ -73,7 +73,11 @@ impl SizingFunction for SurfaceDistanceSizing {
         "surface distance"
     }
     fn kernels(&self) -> Vec<&'static KernelMeta> {
-        vec![&surface_distance_step, &surface_distance_commit, &target_mass_from_distance]
+        vec![
+            &surface_distance_step,
+            &surface_distance_commit,
+            &target_mass_from_distance,
+        ]
     }
     fn initial_fields(&self) -> Vec<(&'static str, f64)> {
         vec![("surface_distance", self.distance_max)]

@@ -22,7 +22,11 @@ impl FluidSearch {
         }
     }
 
-    pub fn update(&mut self, backend: &mut dyn Backend, set: &mut ParticleSet) -> Result<NeighborBuffers, NeighborError> {
+    pub fn update(
+        &mut self,
+        backend: &mut dyn Backend,
+        set: &mut ParticleSet,
+    ) -> Result<NeighborBuffers, NeighborError> {
         match self {
             FluidSearch::Single(s) => s.update(backend, set),
             FluidSearch::MultiLevel(s) => s.update(backend, set),
@@ -38,7 +42,11 @@ impl FluidSearch {
     }
 
     /// Levels in use and hash collisions of the last build (the stats.csv columns).
-    pub fn levels_and_collisions(&self, backend: &mut dyn Backend, set: &ParticleSet) -> Result<(u32, u32), NeighborError> {
+    pub fn levels_and_collisions(
+        &self,
+        backend: &mut dyn Backend,
+        set: &ParticleSet,
+    ) -> Result<(u32, u32), NeighborError> {
         match self {
             FluidSearch::Single(s) => Ok((1, s.hash_collisions(backend, set)?)),
             FluidSearch::MultiLevel(s) => {

@@ -12,13 +12,13 @@ use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistance
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
 use crate::neighbors::{NeighborError, NeighborSearch};
-use fluid_search::FluidSearch;
 use adasph_runtime::output::Checkpoint;
 use adasph_runtime::scene::{BoundaryMethod, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
     Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
     ParticleSet, RuntimeError,
 };
+use fluid_search::FluidSearch;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimulationError {

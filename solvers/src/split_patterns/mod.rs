@@ -59,7 +59,7 @@ pub struct PatternTable {
 }
 
 /// Why a pattern could not be given.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum PatternError {
     #[error("split patterns exist for 2-D and 3-D, not {0}-D")]
     Dimension(u32),
