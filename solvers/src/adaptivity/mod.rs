@@ -189,7 +189,7 @@ impl Adaptivity {
             .run(backend)?;
         self.passes += 1;
         let mut stats = AdaptStats::default();
-        if (self.passes - 1) % self.every as u64 == 0 {
+        if (self.passes - 1).is_multiple_of(self.every as u64) {
             self.sizing.compute(
                 backend,
                 &SizingContext {

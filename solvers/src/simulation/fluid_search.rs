@@ -4,6 +4,7 @@
 use crate::neighbors::{CellStructure, MultiLevelSearch, NeighborError, NeighborSearch};
 use adasph_runtime::{Backend, NeighborBuffers, ParticleSet};
 
+#[allow(clippy::large_enum_variant)] // one per simulation; the common variant stays inline
 pub enum FluidSearch {
     Single(NeighborSearch),
     MultiLevel(Box<MultiLevelSearch>),
