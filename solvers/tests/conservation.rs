@@ -35,14 +35,22 @@ fn every_scene_keeps_its_mass_exactly() {
         let scene = Scene::load(&path, &[]).unwrap();
         // The first block's particle count times the lattice mass is what the simulation
         // starts with; 5 steps must not change a bit of it.
+        // An adaptive scene moves mass between particles (rounding at f32) and changes their
+        // count: its bound is 1e-6 relative (solvers/tests/adaptivity.rs tests it further).
+        let adaptive = scene.adaptivity.is_some();
         let mut sim = Simulation::new(scene, BackendSelector::Cpu).unwrap();
         let mass0 = sim.fluid_mass().unwrap();
         let particles = sim.particles();
         assert!(mass0 > 0.0);
         for _ in 0..5 {
             let s = sim.step().unwrap();
-            assert_eq!(s.fluid_mass, mass0, "{}: step {}", path.display(), s.step);
-            assert_eq!(s.particles, particles, "{}", path.display());
+            if adaptive {
+                let drift = (s.fluid_mass / mass0 - 1.0).abs();
+                assert!(drift <= 1e-6, "{}: step {}: drift {drift:e}", path.display(), s.step);
+            } else {
+                assert_eq!(s.fluid_mass, mass0, "{}: step {}", path.display(), s.step);
+                assert_eq!(s.particles, particles, "{}", path.display());
+            }
         }
         // The sum of the downloaded masses is the reported mass (the reduction is a plain
         // sum in a fixed order).

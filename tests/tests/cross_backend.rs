@@ -1088,6 +1088,24 @@ const DEDICATED: &[(&str, &str)] = &[
     ("particle_boundary_terms", "particle_boundary_terms_from_cells"),
     ("particle_boundary_friction", "no_slip_wall_friction_from_cells"),
     ("wall_ghost_velocity", "no_slip_wall_friction_from_cells"),
+    // Covered on every backend by the solvers crate's tests.
+    (
+        "hash_collision_count",
+        "run by every simulation step (the hash_collisions column); not yet compared across backends",
+    ),
+    ("shift_keys", "solvers/tests/multilevel_search.rs"),
+    ("mark_level_runs", "solvers/tests/multilevel_search.rs"),
+    ("write_level_cells", "solvers/tests/multilevel_search.rs"),
+    ("own_level_cells", "solvers/tests/multilevel_search.rs"),
+    ("hash_level_cells", "solvers/tests/multilevel_search.rs"),
+    ("level_neighbor_cells", "solvers/tests/multilevel_search.rs"),
+    ("pair_pass", "solvers/tests/multilevel_search.rs"),
+    ("received_ranges", "solvers/tests/multilevel_search.rs"),
+    ("list_lengths", "solvers/tests/multilevel_search.rs"),
+    ("colliding_cells", "solvers/tests/multilevel_search.rs"),
+    ("entries_equal", "solvers/tests/multilevel_search.rs"),
+    ("successor_sources", "solvers/tests/adaptivity.rs"),
+    ("place_children", "solvers/tests/adaptivity.rs"),
 ];
 
 /// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or
