@@ -209,7 +209,8 @@ fn merging_removes_particles_and_conserves_mass_and_momentum() {
 #[test]
 fn sharing_moves_the_excess_to_smaller_neighbours() {
     for sel in BackendSelector::ALL {
-        // Left half 30 % too heavy (share), right half 25 % too light (receivers).
+        // Left half 30 % too heavy (share), right half 25 % too light (receivers): the
+        // givers offer more than the receivers next to them lack.
         let sizing = RegionSizing {
             split_x: 0.1,
             left_ratio: 1.0 / 1.3,
@@ -232,21 +233,32 @@ fn sharing_moves_the_excess_to_smaller_neighbours() {
         let x = real(&s.fluid, s.backend.as_mut(), "x");
         let m = real(&s.fluid, s.backend.as_mut(), "m");
         let giver_target = s.mass / 1.3;
+        let receiver_target = s.mass / 0.75;
         let mut gave = 0;
         for (k, mk) in m.iter().enumerate() {
             if x[2 * k] < 0.1 {
-                // A giver keeps its target exactly, or is untouched.
-                let at_target = (mk - giver_target).abs() <= 1e-5 * s.mass;
+                // A giver keeps at least its target and gives at most its excess.
                 assert!(
-                    at_target || (mk - s.mass).abs() <= 1e-6 * s.mass,
+                    *mk >= giver_target * (1.0 - 1e-6) && *mk <= s.mass * (1.0 + 1e-6),
                     "{sel}: giver mass {mk}"
                 );
-                gave += at_target as usize;
+                gave += (*mk < s.mass * (1.0 - 1e-6)) as usize;
             } else {
+                // A receiver gains, but never beyond its target.
                 assert!(*mk >= s.mass * (1.0 - 1e-6), "{sel}: a receiver lost mass: {mk}");
+                assert!(
+                    *mk <= receiver_target * (1.0 + 1e-6),
+                    "{sel}: a receiver overshot: {mk}"
+                );
             }
         }
-        assert_eq!(gave, st.shares as usize, "{sel}");
+        // Every giver that lost a visible part of its mass is counted (givers two columns
+        // from the plane give amounts below the 1e-6 resolution of this check).
+        assert!(
+            gave >= 10 && gave <= st.shares as usize,
+            "{sel}: {gave} of {}",
+            st.shares
+        );
     }
 }
 

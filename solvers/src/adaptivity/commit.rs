@@ -10,6 +10,12 @@ pub fn adapt_commit_mass(v_next: Field<Vec>, m_next: Field<Real>, v: Out<Vec>, m
     m[i] = m_next[i];
 }
 
+/// beta = beta_next: the blend weights a redistribution pass restarted.
+#[kernel]
+pub fn commit_blend(blend_next: Field<Real>, blend: Out<Real>) {
+    blend[i] = blend_next[i];
+}
+
 /// h_i = h_ref (m_i / m_ref)^(1/d): the support of a lattice of particles of this mass at
 /// the rest density (h_ref the support at mass m_ref). A removed particle (m = 0) keeps h_ref.
 #[kernel]

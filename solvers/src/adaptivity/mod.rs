@@ -23,9 +23,11 @@ use adasph_runtime::{
 };
 use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
-use commit::{adapt_commit_mass, max_mass, min_mass, support_from_mass};
+use commit::{adapt_commit_mass, commit_blend, max_mass, min_mass, support_from_mass};
 use merge::merge_select;
-use redistribute::{gave_count, redistribute_apply, redistribution_weights};
+use redistribute::{
+    gave_count, merge_acceptance, merge_confirm, redistribute_apply, redistribution_weights, share_acceptance,
+};
 use split::{MAX_CHILDREN, place_children, split_count, successor_count, successor_sources};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -63,9 +65,13 @@ pub const KERNELS: &[&KernelMeta] = &[
     &class_count,
     &merge_select,
     &redistribution_weights,
+    &merge_acceptance,
+    &merge_confirm,
+    &share_acceptance,
     &redistribute_apply,
     &gave_count,
     &adapt_commit_mass,
+    &commit_blend,
     &support_from_mass,
     &successor_count,
     &successor_sources,
@@ -250,6 +256,9 @@ impl Adaptivity {
             KernelLaunch::new(&redistribution_weights, fluid)
                 .neighbors(None, nb)
                 .run(backend)?;
+            for k in [&merge_acceptance, &merge_confirm, &share_acceptance] {
+                KernelLaunch::new(k, fluid).neighbors(None, nb).run(backend)?;
+            }
             KernelLaunch::new(&redistribute_apply, fluid)
                 .neighbors(None, nb)
                 .run(backend)?;
@@ -263,6 +272,7 @@ impl Adaptivity {
             stats.merges = gave(1, backend, fluid)?;
             stats.shares = gave(2, backend, fluid)?;
             KernelLaunch::new(&adapt_commit_mass, fluid).run(backend)?;
+            KernelLaunch::new(&commit_blend, fluid).run(backend)?;
             self.support(backend, fluid)?;
         }
         KernelLaunch::new(&successor_count, fluid)

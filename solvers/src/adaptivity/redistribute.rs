@@ -1,10 +1,12 @@
 //! Mass redistribution, shared by merging and sharing (Winchenbach, Hochstetter & Kolb 2017,
-//! Sec. 4.4 and 4.5): a giver hands the mass g_i to its receivers in proportion to W_ij
-//! times their deficit (m_target_j - m_j) -- a merging particle all of its mass (it is then
-//! removed), a sharing particle its excess over the target. Receivers gather, so the pass is
-//! conflict-free; the giver's weight sum D_i runs over the same pairs its receivers see, so
-//! the mass given equals the mass received (to rounding), and each portion carries the
-//! giver's velocity (momentum conserved). Every particle whose mass changed starts blending
+//! Sec. 4.4 and 4.5): a giver offers the mass g_i to its receivers in proportion to W_ij
+//! times their deficit (m_target_j - m_j) -- a merging particle all of its mass, a sharing
+//! particle its excess over the target. No receiver ends above its target: a merge goes ahead
+//! only if every receiver can take its offer in full (it is then removed), and a receiver
+//! takes the same fraction of every share offer, at most what fills its remaining deficit.
+//! Givers subtract exactly the accepted portions (the same products, computed the same way
+//! on both sides), so mass is conserved to rounding; each portion carries the giver's
+//! velocity (momentum conserved). Every particle whose mass changed starts blending
 //! from its density before the pass: moving mass onto a receiver raises the density summed
 //! at its neighbours (a particle removed from a 2-D lattice and spread over its neighbours
 //! raises theirs by 4.6 % on average, 19 % at most), which the blend hands to the pressure
@@ -37,8 +39,7 @@ pub fn receiver(m: Real, target: Real, class: u32, merging: u32, blend: Real) ->
     )
 }
 
-/// D_i = sum over receivers j of W_ij (m_target_j - m_j) and the receivers' total deficit
-/// S_i, for a giver.
+/// D_i = sum over receivers j of W_ij (m_target_j - m_j), for a giver.
 #[kernel]
 pub fn redistribution_weights(
     x: Field<Vec>,
@@ -50,40 +51,123 @@ pub fn redistribution_weights(
     blend: Field<Real>,
     period: Param<Vec>,
     give_weight: Out<Real>,
-    receiver_deficit: Out<Real>,
 ) {
     let mut weights = 0.0;
-    let mut deficit = 0.0;
     if given_mass(m[i], target_mass[i], class[i], merging[i]) > 0.0 {
         for j in neighbors() {
-            let receives = j != i && receiver(m[j], target_mass[j], class[j], merging[j], blend[j]) == 1u32;
-            if receives {
+            if j != i && receiver(m[j], target_mass[j], class[j], merging[j], blend[j]) == 1u32 {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                if wij > 0.0 {
-                    weights += wij * (target_mass[j] - m[j]);
-                    deficit += target_mass[j] - m[j];
-                }
+                weights += wij * (target_mass[j] - m[j]);
             }
         }
     }
     give_weight[i] = weights;
-    receiver_deficit[i] = deficit;
 }
 
-/// 1 where giver `i` gives this pass: it has receivers, and a merging particle only if
-/// they can take all of its mass without exceeding their targets in sum.
+/// The portion giver `i` offers receiver `j`: g_i W_ij (m_target_j - m_j) / D_i.
 #[func]
-pub fn gives(g: Real, weights: Real, deficit: Real, merging: u32) -> u32 {
-    select(
-        g > 0.0 && weights > 0.0 && (merging == 0u32 || g <= deficit),
-        1u32,
-        0u32,
-    )
+pub fn offer(g: Real, weights: Real, wij: Real, deficit: Real) -> Real {
+    select(g > 0.0 && weights > 0.0, g * wij * deficit / max(weights, 1e-30), 0.0)
 }
 
-/// The redistributed state: a giver keeps m - g_i (0 when merging: it is removed); a
-/// receiver adds g_i W_ij (m_target_j - m_j) / D_i from every giving neighbour i, with the
-/// portion's momentum.
+/// The merge offers a receiver gets (stage 1): a_j = min(1, deficit_j / offered_j). A
+/// merging particle merges only if every one of its receivers takes its offer in full, so no
+/// particle is left with a remainder.
+#[kernel]
+pub fn merge_acceptance(
+    x: Field<Vec>,
+    h: Field<Real>,
+    m: Field<Real>,
+    target_mass: Field<Real>,
+    class: Field<u32>,
+    merging: Field<u32>,
+    blend: Field<Real>,
+    give_weight: Field<Real>,
+    period: Param<Vec>,
+    merge_accept: Out<Real>,
+) {
+    let mut a = 0.0;
+    if receiver(m[i], target_mass[i], class[i], merging[i], blend[i]) == 1u32 {
+        let deficit = target_mass[i] - m[i];
+        let mut offered = 0.0;
+        for j in neighbors() {
+            if j != i && merging[j] == 1u32 {
+                let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                offered += offer(m[j], give_weight[j], wij, deficit);
+            }
+        }
+        a = select(offered > deficit, deficit / max(offered, 1e-30), 1.0);
+    }
+    merge_accept[i] = a;
+}
+
+/// merges_i = 1 for a merging particle all of whose receivers take its offer in full.
+#[kernel]
+pub fn merge_confirm(
+    x: Field<Vec>,
+    h: Field<Real>,
+    m: Field<Real>,
+    target_mass: Field<Real>,
+    merging: Field<u32>,
+    give_weight: Field<Real>,
+    merge_accept: Field<Real>,
+    period: Param<Vec>,
+    merges: Out<u32>,
+) {
+    let mut ok = merging[i] == 1u32 && give_weight[i] > 0.0;
+    if ok {
+        for j in neighbors() {
+            if j != i && merge_accept[j] > 0.0 {
+                let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                if wij > 0.0 && merge_accept[j] < 1.0 {
+                    ok = false;
+                }
+            }
+        }
+    }
+    merges[i] = select(ok, 1u32, 0u32);
+}
+
+/// The mass a receiver takes from the confirmed merges (in full) and the fraction it takes of
+/// every share offer (stage 2): share_accept_j = min(1, deficit left / share offers).
+#[kernel]
+pub fn share_acceptance(
+    x: Field<Vec>,
+    h: Field<Real>,
+    m: Field<Real>,
+    target_mass: Field<Real>,
+    class: Field<u32>,
+    merging: Field<u32>,
+    merges: Field<u32>,
+    blend: Field<Real>,
+    give_weight: Field<Real>,
+    period: Param<Vec>,
+    share_accept: Out<Real>,
+) {
+    let mut a = 0.0;
+    if receiver(m[i], target_mass[i], class[i], merging[i], blend[i]) == 1u32 {
+        let deficit = target_mass[i] - m[i];
+        let mut merged_in = 0.0;
+        let mut offered = 0.0;
+        for j in neighbors() {
+            if j != i {
+                let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                if merges[j] == 1u32 {
+                    merged_in += offer(m[j], give_weight[j], wij, deficit);
+                } else if class[j] == 2u32 {
+                    offered += offer(m[j] - target_mass[j], give_weight[j], wij, deficit);
+                }
+            }
+        }
+        let left = max(deficit - merged_in, 0.0);
+        a = select(offered > left, left / max(offered, 1e-30), 1.0);
+    }
+    share_accept[i] = a;
+}
+
+/// The redistributed state: a receiver adds every confirmed merge offer and the accepted part
+/// of every share offer, with their momentum; a confirmed merging particle is removed (mass
+/// 0), a sharing one keeps what was not accepted.
 #[kernel]
 pub fn redistribute_apply(
     x: Field<Vec>,
@@ -94,24 +178,39 @@ pub fn redistribute_apply(
     rho: Field<Real>,
     class: Field<u32>,
     merging: Field<u32>,
+    merges: Field<u32>,
+    blend: Field<Real>,
     give_weight: Field<Real>,
-    receiver_deficit: Field<Real>,
+    share_accept: Field<Real>,
     period: Param<Vec>,
     m_next: Out<Real>,
     v_next: Out<Vec>,
     gave: Out<u32>,
-    blend: InOut<Real>,
+    blend_next: Out<Real>,
     blend_density: InOut<Real>,
 ) {
     m_next[i] = m[i];
     v_next[i] = v[i];
     gave[i] = 0u32;
-    let g = given_mass(m[i], target_mass[i], class[i], merging[i]);
-    if gives(g, give_weight[i], receiver_deficit[i], merging[i]) == 1u32 {
-        m_next[i] = select(merging[i] == 1u32, 0.0, target_mass[i]);
-        gave[i] = select(merging[i] == 1u32, 1u32, 2u32);
-        blend[i] = 1.0;
-        blend_density[i] = rho[i];
+    blend_next[i] = blend[i];
+    let mut changed = false;
+    if merges[i] == 1u32 {
+        m_next[i] = 0.0;
+        gave[i] = 1u32;
+    } else if class[i] == 2u32 && merging[i] == 0u32 && give_weight[i] > 0.0 {
+        let g = m[i] - target_mass[i];
+        let mut given = 0.0;
+        for j in neighbors() {
+            if j != i && share_accept[j] > 0.0 {
+                let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                given += offer(g, give_weight[i], wij, target_mass[j] - m[j]) * share_accept[j];
+            }
+        }
+        if given > 0.0 {
+            m_next[i] = m[i] - given;
+            gave[i] = 2u32;
+            changed = true;
+        }
     }
     if receiver(m[i], target_mass[i], class[i], merging[i], blend[i]) == 1u32 {
         let deficit = target_mass[i] - m[i];
@@ -119,25 +218,30 @@ pub fn redistribute_apply(
         let mut momentum = vec_zero();
         for j in neighbors() {
             if j != i {
-                let gj = given_mass(m[j], target_mass[j], class[j], merging[j]);
-                if gives(gj, give_weight[j], receiver_deficit[j], merging[j]) == 1u32 {
-                    let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                    let part = gj * wij * deficit / give_weight[j];
-                    gain += part;
-                    momentum += part * v[j];
+                let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                let mut part = 0.0;
+                if merges[j] == 1u32 {
+                    part = offer(m[j], give_weight[j], wij, deficit);
+                } else if class[j] == 2u32 && merging[j] == 0u32 {
+                    part = offer(m[j] - target_mass[j], give_weight[j], wij, deficit) * share_accept[i];
                 }
+                gain += part;
+                momentum += part * v[j];
             }
         }
         if gain > 0.0 {
             m_next[i] = m[i] + gain;
             v_next[i] = (m[i] * v[i] + momentum) / (m[i] + gain);
-            blend[i] = 1.0;
-            blend_density[i] = rho[i];
+            changed = true;
         }
+    }
+    if changed {
+        blend_next[i] = 1.0;
+        blend_density[i] = rho[i];
     }
 }
 
-/// The number of particles that gave `which` (1 merged, 2 shared).
+/// The number of particles that gave `which` (1 merged away, 2 shared).
 #[kernel(reduce = sum)]
 pub fn gave_count(gave: Field<u32>, which: Param<u32>) -> u32 {
     select(gave[i] == which, 1u32, 0u32)
