@@ -453,3 +453,39 @@ fn the_adaptive_dam_break_keeps_its_mass_while_it_adapts() {
         );
     }
 }
+
+#[test]
+fn a_periodic_box_at_rest_keeps_its_mass_while_it_coarsens() {
+    // Regression: a merging particle whose only receiver sat at the edge of its support had
+    // a weight sum of 1e-38 in f32; the giver was removed and the receiver took nothing
+    // (0.24 % of the mass lost in the second pass). No surface, so every particle coarsens.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/validation/taylor_green.json");
+    let sets: Vec<String> = [
+        "boundary.method=sdf",
+        "adaptivity.alpha=16",
+        "kernel=wendland_c4",
+        "fluid[0].velocity=[0.0,0.0]",
+        "solver.kind=wcsph",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for sel in BackendSelector::ALL {
+        let scene = adasph_runtime::scene::Scene::load(&path, &sets).unwrap();
+        let Some(backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        let mut sim = adasph_solvers::simulation::Simulation::with_backend(scene, backend).unwrap();
+        let m0 = sim.fluid_mass().unwrap();
+        let n0 = sim.particles();
+        let mut merges = 0;
+        for _ in 0..12 {
+            let st = sim.step().unwrap();
+            merges += st.adapt.merges;
+            let drift = ((st.fluid_mass - m0) / m0).abs();
+            assert!(drift <= 1e-6, "{sel}: step {}: mass drift {drift:e}", st.step);
+        }
+        assert!(merges > 200, "{sel}: {merges} merges");
+        assert!(sim.particles() < n0, "{sel}");
+    }
+}

@@ -64,10 +64,18 @@ pub fn redistribution_weights(
     give_weight[i] = weights;
 }
 
-/// The portion giver `i` offers receiver `j`: g_i W_ij (m_target_j - m_j) / D_i.
+/// The smallest weight sum D_i with which a giver gives: 1e-4 W(0, h_i) m_target_i. A giver
+/// whose only receivers sit at the edge of its support has a D_i of 1e-38 in f32, and its
+/// offers must not depend on how such values round (or flush to zero on a GPU).
 #[func]
-pub fn offer(g: Real, weights: Real, wij: Real, deficit: Real) -> Real {
-    select(g > 0.0 && weights > 0.0, g * wij * deficit / max(weights, 1e-30), 0.0)
+pub fn weight_floor(h: Real, target: Real) -> Real {
+    1e-4 * w(vec_zero(), h) * target
+}
+
+/// The portion a giver offers a receiver: g W_ij (m_target_j - m_j) / D, 0 below the floor.
+#[func]
+pub fn offer(g: Real, weights: Real, floor: Real, wij: Real, deficit: Real) -> Real {
+    select(g > 0.0 && weights > floor, g * wij * deficit / max(weights, floor), 0.0)
 }
 
 /// The merge offers a receiver gets (stage 1): a_j = min(1, deficit_j / offered_j). A
@@ -93,7 +101,7 @@ pub fn merge_acceptance(
         for j in neighbors() {
             if j != i && merging[j] == 1u32 {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                offered += offer(m[j], give_weight[j], wij, deficit);
+                offered += offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
             }
         }
         a = select(offered > deficit, deficit / max(offered, 1e-30), 1.0);
@@ -114,7 +122,7 @@ pub fn merge_confirm(
     period: Param<Vec>,
     merges: Out<u32>,
 ) {
-    let mut ok = merging[i] == 1u32 && give_weight[i] > 0.0;
+    let mut ok = merging[i] == 1u32 && give_weight[i] > weight_floor(h[i], target_mass[i]);
     if ok {
         for j in neighbors() {
             if j != i && merge_accept[j] > 0.0 {
@@ -153,9 +161,15 @@ pub fn share_acceptance(
             if j != i {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
                 if merges[j] == 1u32 {
-                    merged_in += offer(m[j], give_weight[j], wij, deficit);
+                    merged_in += offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
                 } else if class[j] == 2u32 {
-                    offered += offer(m[j] - target_mass[j], give_weight[j], wij, deficit);
+                    offered += offer(
+                        m[j] - target_mass[j],
+                        give_weight[j],
+                        weight_floor(h[j], target_mass[j]),
+                        wij,
+                        deficit,
+                    );
                 }
             }
         }
@@ -197,13 +211,19 @@ pub fn redistribute_apply(
     if merges[i] == 1u32 {
         m_next[i] = 0.0;
         gave[i] = 1u32;
-    } else if class[i] == 2u32 && merging[i] == 0u32 && give_weight[i] > 0.0 {
+    } else if class[i] == 2u32 && merging[i] == 0u32 && give_weight[i] > weight_floor(h[i], target_mass[i]) {
         let g = m[i] - target_mass[i];
         let mut given = 0.0;
         for j in neighbors() {
             if j != i && share_accept[j] > 0.0 {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                given += offer(g, give_weight[i], wij, target_mass[j] - m[j]) * share_accept[j];
+                given += offer(
+                    g,
+                    give_weight[i],
+                    weight_floor(h[i], target_mass[i]),
+                    wij,
+                    target_mass[j] - m[j],
+                ) * share_accept[j];
             }
         }
         if given > 0.0 {
@@ -221,9 +241,15 @@ pub fn redistribute_apply(
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
                 let mut part = 0.0;
                 if merges[j] == 1u32 {
-                    part = offer(m[j], give_weight[j], wij, deficit);
+                    part = offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
                 } else if class[j] == 2u32 && merging[j] == 0u32 {
-                    part = offer(m[j] - target_mass[j], give_weight[j], wij, deficit) * share_accept[i];
+                    part = offer(
+                        m[j] - target_mass[j],
+                        give_weight[j],
+                        weight_floor(h[j], target_mass[j]),
+                        wij,
+                        deficit,
+                    ) * share_accept[i];
                 }
                 gain += part;
                 momentum += part * v[j];
