@@ -6,8 +6,8 @@
 
 use adasph_runtime::kernel;
 
-/// The most children of one split (the pattern tables hold n = 2..=16).
-pub const MAX_CHILDREN: u32 = 16;
+/// The most children of one split: the pattern tables hold n = 2..=16.
+pub const MAX_CHILDREN: u32 = crate::split_patterns::MAX_CHILDREN as u32;
 
 /// successors_i: 0 for a particle merged away (mass 0), n = clamp(ceil(lambda), 2, 16) for
 /// one classified to split, else 1.
