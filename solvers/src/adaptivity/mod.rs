@@ -124,10 +124,11 @@ impl Adaptivity {
             SplitPatternChoice::Optimised => PatternKind::Optimised,
         };
         let table = pattern_table(kind, dim, kernel, support_factor)?;
-        let pattern_offsets = backend.alloc(ElemType::Vec, table.mass_fractions.len())?;
-        backend.upload(pattern_offsets, &HostData::Vec(table.offsets.clone()))?;
-        let pattern_fractions = backend.alloc(ElemType::Real, table.mass_fractions.len())?;
-        backend.upload(pattern_fractions, &HostData::Real(table.mass_fractions.clone()))?;
+        let children = table.mass_fractions.len();
+        let pattern_offsets = backend.alloc(ElemType::Vec, children)?;
+        backend.upload(pattern_offsets, &HostData::Vec(table.offsets))?;
+        let pattern_fractions = backend.alloc(ElemType::Real, children)?;
+        backend.upload(pattern_fractions, &HostData::Real(table.mass_fractions))?;
         Ok(Adaptivity {
             sizing,
             rest_density,

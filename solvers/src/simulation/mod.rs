@@ -316,13 +316,9 @@ impl Simulation {
             .as_ref()
             .and_then(|a| a.initial_spacing)
             .unwrap_or(scene.particle_spacing);
-        let sampled = if initial_spacing == scene.particle_spacing {
-            scene.clone()
-        } else {
-            Scene {
-                particle_spacing: initial_spacing,
-                ..scene.clone()
-            }
+        let sampled = Scene {
+            particle_spacing: initial_spacing,
+            ..scene.clone()
         };
         let x = sampled.fluid_positions();
         let v = sampled.fluid_velocities();
