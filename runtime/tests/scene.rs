@@ -998,11 +998,32 @@ fn error_adaptivity_values() {
         "-1",
     );
     assert_error(&["boundary.method=sdf", "adaptivity.every=0"], "adaptivity.every", "0");
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.transfer_steps=0"],
+        "adaptivity.transfer_steps",
+        "0",
+    );
     // Coarser than alpha allows (spacing 0.1, alpha 64 in 2-D: at most 0.8).
     assert_error(
-        &["boundary.method=sdf", "adaptivity.initial_spacing=0.9"],
+        &[
+            "boundary.method=sdf",
+            "adaptivity.initial_sampling=uniform",
+            "adaptivity.initial_spacing=0.9",
+        ],
         "adaptivity.initial_spacing",
         "0.9",
+    );
+    // A spacing means nothing to graded sampling.
+    let e = assert_error(
+        &["boundary.method=sdf", "adaptivity.initial_spacing=0.2"],
+        "adaptivity.initial_spacing",
+        "0.2",
+    );
+    assert!(e.message.contains("uniform"), "{e}");
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.initial_sampling=octree"],
+        "adaptivity.initial_sampling",
+        "octree",
     );
     assert_error(
         &["boundary.method=sdf", "adaptivity.colour=1"],

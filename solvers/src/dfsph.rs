@@ -5,6 +5,7 @@
 //! a velocity update is v_i -= dt [sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij
 //! + beta (p_i / rho_i^2) g_b,i], with g_b the boundary model's gradient sum.
 
+use crate::own_pressure::own_pressure_weight;
 use adasph_runtime::kernel;
 
 /// The DFSPH factor (Bender & Koschier 2017, eq. 9, with per-particle mass and the boundary
@@ -33,7 +34,8 @@ pub fn dfsph_factor(
 }
 
 /// Constant-density step: predicted density rho*_i = rho_i + dt D rho_i / Dt from the current
-/// velocities (eq. 12), its compression e = max(rho* - rho0, 0), the convergence measure
+/// velocities (eq. 12), its compression e = max(rho* - rho0, 0) (times `own_pressure_weight`),
+/// the convergence measure
 /// `deviation` = e / rho0 and the pressure increment dp_i = e rho_i^2 alpha_i / dt^2 (eq. 10
 /// times rho_i). The host applies dp (`accumulate_pressure`, `pressure_velocity_update`)
 /// only while the solve goes on, so the pressures always equal the applied corrections.
@@ -54,10 +56,14 @@ pub fn dfsph_density_pressure(
     dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
+    let mut mass = 0.0;
+    let mut count = 0u32;
     for j in neighbors() {
         rate += m[j] * dot(v[i] - v[j], grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j])));
+        mass += m[j];
+        count += 1u32;
     }
-    let e = max(rho[i] + dt * rate - rho0, 0.0);
+    let e = max(rho[i] + dt * rate - rho0, 0.0) * own_pressure_weight(m[i], mass, count);
     deviation[i] = e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / (dt * dt);
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
@@ -87,10 +93,14 @@ pub fn dfsph_divergence_pressure(
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
+    let mut mass = 0.0;
+    let mut listed = 0u32;
     for j in neighbors() {
         let r = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
         rate += m[j] * dot(v[i] - v[j], grad_w(r, hij));
+        mass += m[j];
+        listed += 1u32;
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many
         // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
         // decides, so counting them would flip this threshold between backends.
@@ -98,7 +108,7 @@ pub fn dfsph_divergence_pressure(
             count += 1u32;
         }
     }
-    let e = select(count > min_neighbors, max(rate, 0.0), 0.0);
+    let e = select(count > min_neighbors, max(rate, 0.0), 0.0) * own_pressure_weight(m[i], mass, listed);
     deviation[i] = dt * e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);

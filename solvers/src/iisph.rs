@@ -6,6 +6,7 @@
 //! The pressure displacement of a particle is dt^2 a_p,i = d_ii p_i + sum_j d_ij p_j with
 //! d_ii = -dt^2 (sum_j m_j grad W_ij + beta g_b,i) / rho_i^2 and d_ij = -dt^2 m_j / rho_j^2 grad W_ij.
 
+use crate::own_pressure::own_pressure_weight;
 use adasph_runtime::kernel;
 
 /// Procedure "predict advection" of the paper, on v = v_adv (already advanced by the
@@ -74,7 +75,8 @@ pub fn iisph_dij_pj(
 /// Second half: the relaxed Jacobi update of the paper,
 /// p_i^(l+1) = max((1 - omega) p_i^l + omega / a_ii (rho0 - rho_adv_i - r_i), 0) with the
 /// off-diagonal part r_i = sum_j m_j (sum_j d_ij p_j - d_jj p_j - sum_(k != i) d_jk p_k) . grad W_ij
-/// + sum_j d_ij p_j . g_b (p = p^l), and 0 where a_ii = 0 (no neighbour, no wall).
+/// + sum_j d_ij p_j . g_b (p = p^l), and 0 where a_ii = 0 (no neighbour, no wall); times
+/// `own_pressure_weight`.
 /// `deviation`: SPlisHSPlasH's error estimate, rho_i / rho0 - 1 of the density the new
 /// pressure predicts, rho_i = rho_adv_i + a_ii p_i^(l+1) + r_i, for particles with p > 0
 /// (0 elsewhere).
@@ -100,14 +102,19 @@ pub fn iisph_pressure_iteration(
     // d_ji p_i = dji_pi grad W_ij.
     let dji_pi = dt * dt * m[i] / (rho[i] * rho[i]) * p_l[i];
     let mut r = dot(dij_pj[i], boundary_gradient[i]);
+    let mut mass = 0.0;
+    let mut count = 0u32;
     for j in neighbors() {
         let gw = grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
         let others = dij_pj[j] - dji_pi * gw;
         r += m[j] * dot(dij_pj[i] - p_l[j] * d_ii[j] - others, gw);
+        mass += m[j];
+        count += 1u32;
     }
     let mut pressure = 0.0;
     if abs(a_ii[i]) > 0.0 {
-        pressure = max((1.0 - omega) * p_l[i] + omega / a_ii[i] * (rho0 - rho_adv[i] - r), 0.0);
+        pressure = max((1.0 - omega) * p_l[i] + omega / a_ii[i] * (rho0 - rho_adv[i] - r), 0.0)
+            * own_pressure_weight(m[i], mass, count);
     }
     p[i] = pressure;
     deviation[i] = select(pressure > 0.0, (rho_adv[i] + a_ii[i] * pressure + r) / rho0 - 1.0, 0.0);

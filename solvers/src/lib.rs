@@ -7,6 +7,7 @@ pub mod dfsph;
 pub mod fluid;
 pub mod iisph;
 pub mod neighbors;
+pub mod own_pressure;
 pub mod simulation;
 pub mod split_patterns;
 pub mod wcsph;

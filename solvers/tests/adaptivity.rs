@@ -66,6 +66,9 @@ struct Setup {
 
 /// An `nx` x `ny` lattice at SPACING, moving with a velocity that varies per particle (so
 /// that momentum conservation is not trivially true), with the adaptivity module of `sizing`.
+/// `adaptivity.transfer_steps` of the lattice tests: a merge drains over about ten passes.
+const TRANSFER_STEPS: u32 = 10;
+
 fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunction>) -> Option<Setup> {
     let mut backend = test_backend(sel, 2)?;
     let b = backend.as_mut();
@@ -73,6 +76,7 @@ fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunct
     let mass = lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY);
     let spec = AdaptivitySpec {
         split_pattern: SplitPatternChoice::Regular,
+        transfer_steps: TRANSFER_STEPS,
         ..AdaptivitySpec::default()
     };
     let adaptivity = Adaptivity::new(b, &spec, sizing, SphKernelKind::WendlandC4, 2.0, REST_DENSITY, mass, h).unwrap();
@@ -166,18 +170,18 @@ fn merging_removes_particles_and_conserves_mass_and_momentum() {
         };
         let (m0, p0) = totals(&s.fluid, s.backend.as_mut());
         let n0 = s.fluid.len();
-        let mut merges = 0;
-        for _ in 0..6 {
+        let (mut merges, mut drains) = (0, 0);
+        for k in 0..150 {
             let st = pass(&mut s);
             merges += st.merges as usize;
+            drains += st.drains as usize;
             assert_eq!(st.splits, 0, "{sel}");
-            // Blending particles are held back: wait for the blend to end.
-            for _ in 0..10 {
-                let st = pass(&mut s);
-                merges += st.merges as usize;
-                assert_eq!(st.splits, 0, "{sel}");
+            // Mass moves gradually: no particle is removed before it has drained.
+            if k < TRANSFER_STEPS as usize / 2 {
+                assert_eq!(st.merges, 0, "{sel}: pass {k}");
             }
         }
+        assert!(drains > merges, "{sel}: {drains} drains, {merges} merges");
         let (m1, p1) = totals(&s.fluid, s.backend.as_mut());
         let tol = tolerance(sel);
         assert!(merges > 20, "{sel}: {merges} merges");
@@ -193,13 +197,17 @@ fn merging_removes_particles_and_conserves_mass_and_momentum() {
         let m = real(&s.fluid, s.backend.as_mut(), "m");
         assert!(m.iter().all(|&x| x > 0.0), "{sel}");
         assert!(m.iter().cloned().fold(0.0, f64::max) > 1.5 * s.mass, "{sel}");
-        // Every support follows its mass.
+        // Every support follows its mass, except that a merge candidate's never shrinks
+        // (a draining particle keeps its neighbourhood), and none is below that of half the
+        // finest mass.
         let h = real(&s.fluid, s.backend.as_mut(), "h");
+        let heaviest = s.h * (m.iter().cloned().fold(0.0, f64::max) / s.mass).sqrt();
         for (mi, hi) in m.iter().zip(&h) {
-            let want = s.h * (mi / s.mass).sqrt();
+            let want = s.h * (mi.max(0.5 * s.mass) / s.mass).sqrt();
+            assert!(*hi >= want * (1.0 - 1e-5), "{sel}: h {hi} for m {mi}, want {want}");
             assert!(
-                (hi - want).abs() <= 1e-5 * want,
-                "{sel}: h {hi} for m {mi}, want {want}"
+                *hi <= heaviest * (1.0 + 1e-5),
+                "{sel}: h {hi} above the heaviest's {heaviest}"
             );
         }
         eprintln!("{sel}: {merges} merges, {n0} -> {} particles", s.fluid.len());
@@ -310,17 +318,46 @@ fn splitting_places_children_by_the_pattern() {
                     "{sel}: child mass {} want {mc}",
                     m[k]
                 );
-                let hc = s.h * (m[k] / s.mass).sqrt();
+                // A child starts with its parent's support and blending.
                 assert!(
-                    (h[k] - hc).abs() <= 1e-5 * hc,
-                    "{sel}: child support {} want {hc}",
-                    h[k]
+                    (h[k] - s.h).abs() <= 1e-6 * s.h,
+                    "{sel}: child support {} want {}",
+                    h[k],
+                    s.h
                 );
                 assert_eq!(blend[k], 1.0, "{sel}: a child starts blending");
             }
         }
+        // Over the blend the children's supports move to their own, h_f (m_c / m_f)^(1/2),
+        // linearly in the blend weight (half-way after half the blend), and none splits
+        // again while it blends (this sizing asks every left particle for a quarter of its
+        // mass, so they would).
+        for pass_number in 1..BLEND_STEPS {
+            let st = pass(&mut s);
+            assert_eq!(st.splits, 0, "{sel}: a blending child split in pass {pass_number}");
+            if pass_number == BLEND_STEPS / 2 {
+                let m = real(&s.fluid, s.backend.as_mut(), "m");
+                let h = real(&s.fluid, s.backend.as_mut(), "h");
+                let blend = real(&s.fluid, s.backend.as_mut(), "blend");
+                let children: Vec<usize> = (0..s.fluid.len()).filter(|&k| blend[k] > 0.0).collect();
+                assert_eq!(children.len(), 20, "{sel}");
+                for k in children {
+                    assert!((blend[k] - 0.5).abs() <= 1e-6, "{sel}: blend {}", blend[k]);
+                    let own = s.h * (m[k].max(0.5 * s.mass) / s.mass).sqrt();
+                    let want = own + 0.5 * (s.h - own);
+                    assert!(
+                        (h[k] - want).abs() <= 1e-5 * want,
+                        "{sel}: support {} want {want}",
+                        h[k]
+                    );
+                }
+            }
+        }
     }
 }
+
+/// `adaptivity.blend_steps` (its default).
+const BLEND_STEPS: u32 = 10;
 
 #[test]
 fn surface_distance_is_the_distance_to_the_free_faces() {
@@ -422,6 +459,8 @@ fn the_adaptive_dam_break_keeps_its_mass_while_it_adapts() {
             &[
                 "particle_spacing=0.0028575".to_string(),
                 "time.dt_max=0.001".to_string(),
+                "adaptivity.initial_sampling=uniform".to_string(),
+                "adaptivity.transfer_steps=10".to_string(),
             ],
         )
         .unwrap();
@@ -466,6 +505,8 @@ fn a_periodic_box_at_rest_keeps_its_mass_while_it_coarsens() {
         "kernel=wendland_c4",
         "fluid[0].velocity=[0.0,0.0]",
         "solver.kind=wcsph",
+        "adaptivity.initial_sampling=uniform",
+        "adaptivity.transfer_steps=5",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -479,7 +520,7 @@ fn a_periodic_box_at_rest_keeps_its_mass_while_it_coarsens() {
         let m0 = sim.fluid_mass().unwrap();
         let n0 = sim.particles();
         let mut merges = 0;
-        for _ in 0..12 {
+        for _ in 0..24 {
             let st = sim.step().unwrap();
             merges += st.adapt.merges;
             let drift = ((st.fluid_mass - m0) / m0).abs();

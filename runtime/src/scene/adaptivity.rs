@@ -14,6 +14,19 @@ pub enum SplitPatternChoice {
     Optimised,
 }
 
+/// How an adaptive scene samples its fluid blocks at the start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialSampling {
+    /// Each block at the sizes the sizing function gives: finest at the free faces, coarser
+    /// inside (the finest lattice merged in blocks of 2^d, 4^d, ... particles).
+    #[default]
+    Graded,
+    /// Each block on one lattice of spacing `initial_spacing`; the adaptation then refines
+    /// and coarsens it.
+    Uniform,
+}
+
 /// Adaptivity settings. Lengths are in metres; `None` picks the default from the finest
 /// particle spacing `s` (the scene's `particle_spacing`) and support radius `h`.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -30,14 +43,18 @@ pub struct AdaptivitySpec {
     /// The surface distance is bounded by this value (default: where the target reaches
     /// alpha, plus 2 h of the coarsest particles).
     pub surface_distance_max: Option<f64>,
-    /// The spacing the fluid blocks are sampled at (default the finest spacing); coarser
+    /// How the fluid blocks are sampled (default `graded`).
+    pub initial_sampling: InitialSampling,
+    /// The spacing of `uniform` initial sampling (default the finest spacing); coarser
     /// sampling is refined near the surface in the first steps.
     pub initial_spacing: Option<f64>,
     /// Split pattern (default `optimised`).
     pub split_pattern: SplitPatternChoice,
-    /// Steps over which a split or merged particle's density is blended from its parent's
-    /// (10).
+    /// Steps over which a split particle's density is blended from its parent's (10).
     pub blend_steps: u32,
+    /// Mass moves gradually (100): one pass moves at most 1 / `transfer_steps` of a giver's
+    /// local particle mass, and a receiver takes at most that fraction of its own mass.
+    pub transfer_steps: u32,
     /// XSPH coefficient of the viscosity that acts on blending particles, scaled by their
     /// blending weight (0.2).
     pub blend_viscosity: f64,
@@ -52,9 +69,11 @@ impl Default for AdaptivitySpec {
             coarsening_distance: None,
             grading: 0.25,
             surface_distance_max: None,
+            initial_sampling: InitialSampling::Graded,
             initial_spacing: None,
             split_pattern: SplitPatternChoice::Optimised,
             blend_steps: 10,
+            transfer_steps: 100,
             blend_viscosity: 0.2,
             every: 1,
         }

@@ -33,7 +33,7 @@ mod overrides;
 mod raw;
 mod validate;
 
-pub use adaptivity::{AdaptivitySpec, SplitPatternChoice};
+pub use adaptivity::{AdaptivitySpec, InitialSampling, SplitPatternChoice};
 pub use error::SceneError;
 pub use meshes::{BoundaryMesh, MESH_GRID_FRACTION};
 pub use validate::MAX_PARTICLES;
@@ -518,8 +518,9 @@ impl Scene {
         if self.dimension == 2 { 2 } else { 3 }
     }
 
-    /// Per axis: the particle count and the offset `o` of the lattice `min + (k + o) s`.
-    fn block_lattice(&self, block: &FluidBlock) -> [(u64, f64); 3] {
+    /// Per axis: the particle count and the offset `o` of the lattice `min + (k + o) s` of a
+    /// block at the scene's spacing `s`.
+    pub fn block_lattice(&self, block: &FluidBlock) -> [(u64, f64); 3] {
         let s = self.particle_spacing;
         std::array::from_fn(|k| {
             let ratio = (block.max[k] - block.min[k]) / s;

@@ -2,7 +2,7 @@
 
 use super::error::{SceneError, num, vec_text};
 use super::meshes::obj_key;
-use super::{BoundaryMethod, FluidBlock, Scene, Shape, ViscosityKind, WallFriction};
+use super::{BoundaryMethod, FluidBlock, InitialSampling, Scene, Shape, ViscosityKind, WallFriction};
 use crate::mesh::MeshDistance;
 use crate::sdf::SdfPrimitive;
 use crate::svec::SVec;
@@ -451,6 +451,13 @@ fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) ->
     }
     if let Some(s) = a.initial_spacing {
         c.positive("adaptivity.initial_spacing", s)?;
+        if a.initial_sampling == InitialSampling::Graded {
+            return Err(c.err(
+                "adaptivity.initial_spacing",
+                num(s),
+                "applies to `initial_sampling` = \"uniform\" only (graded sampling takes its sizes from the sizing function)",
+            ));
+        }
         let coarsest = scene.particle_spacing * a.spacing_ratio_max(scene.dimension);
         if s < scene.particle_spacing * (1.0 - 1e-9) || s > coarsest * (1.0 + 1e-9) {
             return Err(c.err(
@@ -467,6 +474,9 @@ fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) ->
     }
     if a.every == 0 {
         return Err(c.err("adaptivity.every", "0", "must be at least 1"));
+    }
+    if a.transfer_steps == 0 {
+        return Err(c.err("adaptivity.transfer_steps", "0", "must be at least 1"));
     }
     if scene.boundary.method != BoundaryMethod::Sdf && !scene.boundary.shapes.is_empty() {
         // Boundary particles carry one support and their cells are sized for it: a coarse

@@ -1,6 +1,6 @@
 //! Temporal blending (Winchenbach, Hochstetter & Kolb 2017, Sec. 5; Winchenbach & Kolb 2021,
-//! Sec. 5): after a split or merge a particle's density is blended from the value before the
-//! adaptation over `blend_steps` steps, rho_i = beta_i rho_blend_i + (1 - beta_i) rho_i, and
+//! Sec. 5): after a split a child's density is blended from its parent's over `blend_steps`
+//! steps, rho_i = beta_i rho_blend_i + (1 - beta_i) rho_i, and
 //! a viscosity scaled by the pair's mean beta damps the children's relative motion while the
 //! blend lasts.
 
@@ -41,10 +41,12 @@ pub fn blend_viscosity(
     a[i] += (coefficient / dt) * sum;
 }
 
-/// beta_i = max(beta_i - rate, 0): one step of the blend.
+/// beta_i = beta_i - rate, 0 once below rate / 1000: one step of the blend (ten steps of 0.1
+/// leave 1e-16 in f64, which would keep the particle blending one pass longer).
 #[kernel]
 pub fn blend_decay(rate: Param<Real>, blend: InOut<Real>) {
-    blend[i] = max(blend[i] - rate, 0.0);
+    let next = blend[i] - rate;
+    blend[i] = select(next > 1e-3 * rate, next, 0.0);
 }
 
 /// The number of particles blending.

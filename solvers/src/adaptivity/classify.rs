@@ -21,9 +21,11 @@ pub const SHARE_ABOVE: f64 = 1.15;
 /// A particle below half its target merges: two such make at most one target.
 pub const MERGE_BELOW: f64 = 0.5;
 
-/// class_i from lambda_i; a particle still blending after its last adaptation neither merges
-/// nor shares (a split of a blending particle is allowed: refinement must keep up with an
-/// approaching surface).
+/// class_i from lambda_i; a particle still blending after its split keeps its mass: a child
+/// split again at once, its support still its parent's, lands on its siblings. Refinement
+/// still keeps up with an approaching surface: blending lasts `blend_steps` steps, in which
+/// the surface moves less than two finest spacings at the CFL step, and the coarsening
+/// distance is three supports.
 #[kernel]
 pub fn classify_particles(
     m: Field<Real>,
@@ -36,9 +38,11 @@ pub fn classify_particles(
 ) {
     let lambda = m[i] / target_mass[i];
     let mut c = 0u32;
-    if lambda > split_above {
+    if blend[i] > 0.0 {
+        c = 0u32;
+    } else if lambda > split_above {
         c = 1u32;
-    } else if blend[i] <= 0.0 {
+    } else {
         if lambda > share_above {
             c = 2u32;
         } else if lambda < merge_below {

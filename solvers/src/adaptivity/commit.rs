@@ -1,7 +1,7 @@
 //! The state after a redistribution pass becomes the current one, and every particle's
 //! support follows its mass.
 
-use adasph_runtime::kernel;
+use adasph_runtime::{func, kernel};
 
 /// v, m = v_next, m_next (a share moves no particle).
 #[kernel]
@@ -10,21 +10,40 @@ pub fn adapt_commit_mass(v_next: Field<Vec>, m_next: Field<Real>, v: Out<Vec>, m
     m[i] = m_next[i];
 }
 
-/// beta = beta_next: the blend weights a redistribution pass restarted.
-#[kernel]
-pub fn commit_blend(blend_next: Field<Real>, blend: Out<Real>) {
-    blend[i] = blend_next[i];
+/// The lightest mass, as a fraction of the finest, whose support follows the mass: a
+/// draining particle lighter than that keeps the support of this mass, which bounds the CFL
+/// step and keeps its neighbourhood.
+pub const SUPPORT_MASS_FLOOR: f64 = 0.5;
+
+/// h = h_ref (max(m, floor m_ref) / m_ref)^(1/d): the support of a lattice of particles of
+/// this mass at the rest density (h_ref the support at mass m_ref).
+#[func]
+pub fn support_of_mass(m: Real, support_ref: Real, mass_ref: Real, floor: Real) -> Real {
+    support_ref * powf(max(m, floor * mass_ref) / mass_ref, 1.0 / to_real(DIM))
 }
 
-/// h_i = h_ref (m_i / m_ref)^(1/d): the support of a lattice of particles of this mass at
-/// the rest density (h_ref the support at mass m_ref). A removed particle (m = 0) keeps h_ref.
+/// Each particle's support from its mass (`support_of_mass`). A split child (still blending,
+/// weight beta) takes h = h(m) + beta (h_parent - h(m)): it starts with its parent's support,
+/// so that the children first sum to nearly the parent's density field, and reaches its own
+/// when its blend ends (a child with its own support at once, next to coarse neighbours, sums
+/// a density several per cent off, which the pressure solve turns into velocities of e h /
+/// dt). A merge candidate's support never shrinks: a particle draining into its neighbours
+/// keeps the neighbourhood, and with it the density estimate, that its neighbours see, and its
+/// share of their density fades with its mass alone.
 #[kernel]
-pub fn support_from_mass(m: Field<Real>, support_ref: Param<Real>, mass_ref: Param<Real>, h: Out<Real>) {
-    let mut s = support_ref;
-    if m[i] > 0.0 {
-        s = support_ref * powf(m[i] / mass_ref, 1.0 / to_real(DIM));
-    }
-    h[i] = s;
+pub fn relax_support(
+    m: Field<Real>,
+    class: Field<u32>,
+    blend: Field<Real>,
+    blend_support: Field<Real>,
+    support_ref: Param<Real>,
+    mass_ref: Param<Real>,
+    floor: Param<Real>,
+    h: InOut<Real>,
+) {
+    let s = support_of_mass(m[i], support_ref, mass_ref, floor);
+    let next = s + max(blend[i], 0.0) * (blend_support[i] - s);
+    h[i] = select(class[i] == 3u32, max(next, h[i]), next);
 }
 
 /// The smallest particle mass.

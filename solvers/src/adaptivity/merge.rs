@@ -1,5 +1,5 @@
-//! Which too-small particles merge this pass. A merging particle is removed and its mass and
-//! momentum go to its neighbours (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.4: merging
+//! Which too-small particles merge this pass. A merging particle drains its mass and momentum
+//! into its neighbours over several passes and is then removed (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.4: merging
 //! into the neighbourhood; see redistribute.rs). Two neighbouring candidates never merge in
 //! the same pass, so that every receiver's state is defined: a candidate merges only if its
 //! pseudo-random priority is the lowest among its candidate neighbours (a maximal independent
@@ -18,16 +18,20 @@ pub fn merge_priority(index: u32, seed: u32) -> u32 {
     (index ^ seed) * 2654435761u32
 }
 
-/// merging_i = 1 for a merge candidate whose priority is below every candidate neighbour's.
+/// merging_i = 1 for a merge candidate that comes first among its candidate neighbours: the
+/// lowest lambda = m / m_target, then the lowest priority. A draining particle gets lighter
+/// every pass, so it keeps its place until it is removed.
 #[kernel]
-pub fn merge_select(class: Field<u32>, seed: Param<u32>, merging: Out<u32>) {
+pub fn merge_select(class: Field<u32>, m: Field<Real>, target_mass: Field<Real>, seed: Param<u32>, merging: Out<u32>) {
     let mut lowest = class[i] == 3u32;
     if lowest {
         let mine = merge_priority(i, seed);
+        let lambda = m[i] / target_mass[i];
         for j in neighbors() {
             if j != i && class[j] == 3u32 {
                 let theirs = merge_priority(j, seed);
-                if theirs < mine || (theirs == mine && j < i) {
+                let lambda_j = m[j] / target_mass[j];
+                if lambda_j < lambda || (lambda_j == lambda && (theirs < mine || (theirs == mine && j < i))) {
                     lowest = false;
                 }
             }

@@ -6,6 +6,8 @@
 pub mod blending;
 pub mod classify;
 pub mod commit;
+pub mod draining;
+pub mod graded_sampling;
 pub mod merge;
 pub mod redistribute;
 pub mod sizing;
@@ -23,12 +25,13 @@ use adasph_runtime::{
 };
 use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
-use commit::{adapt_commit_mass, commit_blend, max_mass, min_mass, support_from_mass};
+use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
+use draining::{drain_momentum, drain_velocity_change};
 use merge::merge_select;
 use redistribute::{
     gave_count, merge_acceptance, merge_confirm, redistribute_apply, redistribution_weights, share_acceptance,
 };
-use split::{MAX_CHILDREN, place_children, split_count, successor_count, successor_sources};
+use split::{children_per_pass, place_children, split_count, successor_count, successor_sources};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AdaptivityError {
@@ -51,8 +54,10 @@ pub struct AdaptStats {
     pub splits: u32,
     /// Merges (each removes one particle).
     pub merges: u32,
-    /// Particles that gave mass to their neighbours.
+    /// Particles that shared their excess mass with their neighbours.
     pub shares: u32,
+    /// Merging particles that gave part of their mass (they are removed by a later pass).
+    pub drains: u32,
     /// Particles whose density is being blended.
     pub blending: u32,
     pub min_mass: f64,
@@ -71,8 +76,7 @@ pub const KERNELS: &[&KernelMeta] = &[
     &redistribute_apply,
     &gave_count,
     &adapt_commit_mass,
-    &commit_blend,
-    &support_from_mass,
+    &relax_support,
     &successor_count,
     &successor_sources,
     &place_children,
@@ -81,6 +85,8 @@ pub const KERNELS: &[&KernelMeta] = &[
     &blend_viscosity,
     &blend_decay,
     &blending_count,
+    &drain_velocity_change,
+    &drain_momentum,
     &min_mass,
     &max_mass,
 ];
@@ -92,6 +98,7 @@ pub struct Adaptivity {
     support_ref: f64,
     mass_ref: f64,
     blend_rate: f64,
+    transfer_rate: f64,
     blend_viscosity: f64,
     every: u32,
     passes: u64,
@@ -135,6 +142,7 @@ impl Adaptivity {
             support_ref: finest_support,
             mass_ref: finest_mass,
             blend_rate: 1.0 / spec.blend_steps.max(1) as f64,
+            transfer_rate: 1.0 / spec.transfer_steps.max(1) as f64,
             blend_viscosity: spec.blend_viscosity,
             every: spec.every.max(1),
             passes: 0,
@@ -183,6 +191,20 @@ impl Adaptivity {
         Ok(())
     }
 
+    /// After the pressure solve: draining particles take their neighbours' velocity
+    /// (draining.rs).
+    pub fn carry_draining(
+        &self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        neighbors: NeighborBuffers,
+    ) -> Result<(), RuntimeError> {
+        for k in [&drain_velocity_change, &drain_momentum] {
+            KernelLaunch::new(k, fluid).neighbors(None, neighbors).run(backend)?;
+        }
+        Ok(())
+    }
+
     /// One adaptation pass at the end of a step: `neighbors` are the step's lists (the set
     /// has not been reordered since). The set's particle count changes.
     pub fn adapt(
@@ -222,9 +244,10 @@ impl Adaptivity {
     }
 
     fn support(&self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
-        KernelLaunch::new(&support_from_mass, fluid)
+        KernelLaunch::new(&relax_support, fluid)
             .real("support_ref", self.support_ref)
             .real("mass_ref", self.mass_ref)
+            .real("floor", SUPPORT_MASS_FLOOR)
             .run(backend)?;
         Ok(())
     }
@@ -254,15 +277,19 @@ impl Adaptivity {
                 .neighbors(None, nb)
                 .u32("seed", self.passes as u32)
                 .run(backend)?;
-            KernelLaunch::new(&redistribution_weights, fluid)
-                .neighbors(None, nb)
-                .run(backend)?;
-            for k in [&merge_acceptance, &merge_confirm, &share_acceptance] {
-                KernelLaunch::new(k, fluid).neighbors(None, nb).run(backend)?;
+            for (k, rated) in [
+                (&redistribution_weights, true),
+                (&merge_acceptance, true),
+                (&merge_confirm, false),
+                (&share_acceptance, true),
+                (&redistribute_apply, false),
+            ] {
+                let mut l = KernelLaunch::new(k, fluid).neighbors(None, nb);
+                if rated {
+                    l = l.real("rate", self.transfer_rate);
+                }
+                l.run(backend)?;
             }
-            KernelLaunch::new(&redistribute_apply, fluid)
-                .neighbors(None, nb)
-                .run(backend)?;
             let gave = |which: u32, b: &mut dyn Backend, f: &ParticleSet| -> Result<u32, RuntimeError> {
                 Ok(KernelLaunch::new(&gave_count, f)
                     .u32("which", which)
@@ -272,12 +299,12 @@ impl Adaptivity {
             };
             stats.merges = gave(1, backend, fluid)?;
             stats.shares = gave(2, backend, fluid)?;
+            stats.drains = gave(3, backend, fluid)?;
             KernelLaunch::new(&adapt_commit_mass, fluid).run(backend)?;
-            KernelLaunch::new(&commit_blend, fluid).run(backend)?;
-            self.support(backend, fluid)?;
         }
+        self.support(backend, fluid)?;
         KernelLaunch::new(&successor_count, fluid)
-            .u32("max_children", MAX_CHILDREN)
+            .u32("max_children", children_per_pass(backend.dim()))
             .run(backend)?;
         stats.splits = KernelLaunch::new(&split_count, fluid)
             .run(backend)?
@@ -306,8 +333,6 @@ impl Adaptivity {
             .buffer("child", child)
             .buffer("pattern_offsets", self.pattern_offsets)
             .buffer("pattern_fractions", self.pattern_fractions)
-            .real("support_ref", self.support_ref)
-            .real("mass_ref", self.mass_ref)
             .run(backend)?;
         Ok(())
     }

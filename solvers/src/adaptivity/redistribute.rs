@@ -1,35 +1,58 @@
 //! Mass redistribution, shared by merging and sharing (Winchenbach, Hochstetter & Kolb 2017,
 //! Sec. 4.4 and 4.5): a giver offers the mass g_i to its receivers in proportion to W_ij
-//! times their deficit (m_target_j - m_j) -- a merging particle all of its mass, a sharing
-//! particle its excess over the target. No receiver ends above its target: a merge goes ahead
-//! only if every receiver can take its offer in full (it is then removed), and a receiver
-//! takes the same fraction of every share offer, at most what fills its remaining deficit.
-//! Givers subtract exactly the accepted portions (the same products, computed the same way
-//! on both sides), so mass is conserved to rounding; each portion carries the giver's
-//! velocity (momentum conserved). Every particle whose mass changed starts blending
-//! from its density before the pass: moving mass onto a receiver raises the density summed
-//! at its neighbours (a particle removed from a 2-D lattice and spread over its neighbours
-//! raises theirs by 4.6 % on average, 19 % at most), which the blend hands to the pressure
-//! solver gradually.
+//! times their deficit (m_target_j - m_j). No receiver ends above its target.
+//!
+//! Mass moves gradually: one pass gives at most `rate` m_target_i (rate = 0.5 /
+//! `transfer_steps`). A merging particle drains over several passes and is removed by the
+//! pass whose portion is all it has left, which goes ahead only if every receiver takes it in
+//! full. Draining and sharing givers keep what their receivers do not take; a receiver takes
+//! the same fraction of every such offer, at most what fills its remaining deficit. Removing
+//! a particle in one pass, its mass spread over its neighbours, raises the density summed at
+//! their neighbours by 4.6 % on average and 19 % at most on a 2-D lattice: the pressure
+//! solvers turned such jumps, every pass, into growing velocities (docs/adaptivity.md). Givers
+//! subtract exactly the accepted portions (the same products, computed the same way on both
+//! sides), so mass is conserved to rounding; each portion carries the giver's velocity
+//! (momentum conserved).
 
 use adasph_runtime::{func, kernel};
 
-/// The mass a giver hands out: all of it when merging, the excess over the target when
-/// sharing (class 2), nothing otherwise.
+/// The mass a giver offers this pass, at most `rate` times the W-weighted mean mass of its
+/// neighbours m_local: a merging particle min(m, rate m_local), a sharing one (class 2)
+/// min(m - m_target, rate m_local), nothing otherwise.
 #[func]
-pub fn given_mass(m: Real, target: Real, class: u32, merging: u32) -> Real {
+pub fn given_mass(m: Real, target: Real, class: u32, merging: u32, local_mass: Real, rate: Real) -> Real {
     let mut g = 0.0;
     if merging == 1u32 {
-        g = m;
+        g = min(m, rate * local_mass);
     } else if class == 2u32 {
-        g = m - target;
+        g = min(m - target, rate * local_mass);
     }
     g
 }
 
+/// 1 for a merging particle whose offer is all it has left: it is removed if its receivers
+/// take all of it.
+#[func]
+pub fn final_portion(m: Real, give: Real, merging: u32) -> u32 {
+    select(merging == 1u32 && give >= m, 1u32, 0u32)
+}
+
+/// 1 for a giver that keeps what is not taken: a sharing particle, or a merging one still
+/// draining.
+#[func]
+pub fn partial_giver(m: Real, give: Real, merging: u32) -> u32 {
+    select(give > 0.0 && (merging == 0u32 || give < m), 1u32, 0u32)
+}
+
+/// What a receiver can take this pass: its deficit, at most `rate` times its mass.
+#[func]
+pub fn capacity(m: Real, target: Real, rate: Real) -> Real {
+    min(target - m, rate * m)
+}
+
 /// 1 for a particle that can receive mass: keeping or merging but not selected, below its
-/// target, and not blending (a blending particle's density is held near its value before its
-/// last adaptation; adapting it again would keep the solver from ever seeing its real one).
+/// target, and not blending (a split child's density is held near its parent's; adapting it
+/// again would keep the solver from ever seeing its real one).
 #[func]
 pub fn receiver(m: Real, target: Real, class: u32, merging: u32, blend: Real) -> u32 {
     select(
@@ -39,7 +62,8 @@ pub fn receiver(m: Real, target: Real, class: u32, merging: u32, blend: Real) ->
     )
 }
 
-/// D_i = sum over receivers j of W_ij (m_target_j - m_j), for a giver.
+/// For a giver, D_i = sum over receivers j of W_ij (m_target_j - m_j) and its offer
+/// `give_mass` (`given_mass`); 0 and 0 for every other particle.
 #[kernel]
 pub fn redistribution_weights(
     x: Field<Vec>,
@@ -49,19 +73,34 @@ pub fn redistribution_weights(
     class: Field<u32>,
     merging: Field<u32>,
     blend: Field<Real>,
+    rate: Param<Real>,
     period: Param<Vec>,
     give_weight: Out<Real>,
+    give_mass: Out<Real>,
 ) {
     let mut weights = 0.0;
-    if given_mass(m[i], target_mass[i], class[i], merging[i]) > 0.0 {
+    let mut g = 0.0;
+    if merging[i] == 1u32 || class[i] == 2u32 {
+        let mut mass_weights = 0.0;
+        let mut all_weights = 0.0;
         for j in neighbors() {
-            if j != i && receiver(m[j], target_mass[j], class[j], merging[j], blend[j]) == 1u32 {
+            if j != i {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                weights += wij * (target_mass[j] - m[j]);
+                mass_weights += wij * m[j];
+                all_weights += wij;
+                if receiver(m[j], target_mass[j], class[j], merging[j], blend[j]) == 1u32 {
+                    weights += wij * (target_mass[j] - m[j]);
+                }
             }
         }
+        let local_mass = select(all_weights > 0.0, mass_weights / max(all_weights, 1e-30), m[i]);
+        g = max(
+            given_mass(m[i], target_mass[i], class[i], merging[i], local_mass, rate),
+            0.0,
+        );
     }
     give_weight[i] = weights;
+    give_mass[i] = g;
 }
 
 /// The smallest weight sum D_i with which a giver gives: 1e-4 W(0, h_i) m_target_i. A giver
@@ -78,9 +117,9 @@ pub fn offer(g: Real, weights: Real, floor: Real, wij: Real, deficit: Real) -> R
     select(g > 0.0 && weights > floor, g * wij * deficit / max(weights, floor), 0.0)
 }
 
-/// The merge offers a receiver gets (stage 1): a_j = min(1, deficit_j / offered_j). A
-/// merging particle merges only if every one of its receivers takes its offer in full, so no
-/// particle is left with a remainder.
+/// The final merge portions a receiver gets (stage 1): a_j = min(1, capacity_j / offered_j).
+/// A merging particle is removed only if every one of its receivers takes its offer in
+/// full, so no particle is left with a remainder.
 #[kernel]
 pub fn merge_acceptance(
     x: Field<Vec>,
@@ -91,6 +130,8 @@ pub fn merge_acceptance(
     merging: Field<u32>,
     blend: Field<Real>,
     give_weight: Field<Real>,
+    give_mass: Field<Real>,
+    rate: Param<Real>,
     period: Param<Vec>,
     merge_accept: Out<Real>,
 ) {
@@ -99,17 +140,25 @@ pub fn merge_acceptance(
         let deficit = target_mass[i] - m[i];
         let mut offered = 0.0;
         for j in neighbors() {
-            if j != i && merging[j] == 1u32 {
+            if j != i && final_portion(m[j], give_mass[j], merging[j]) == 1u32 {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                offered += offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
+                offered += offer(
+                    give_mass[j],
+                    give_weight[j],
+                    weight_floor(h[j], target_mass[j]),
+                    wij,
+                    deficit,
+                );
             }
         }
-        a = select(offered > deficit, deficit / max(offered, 1e-30), 1.0);
+        let room = capacity(m[i], target_mass[i], rate);
+        a = select(offered > room, room / max(offered, 1e-30), 1.0);
     }
     merge_accept[i] = a;
 }
 
-/// merges_i = 1 for a merging particle all of whose receivers take its offer in full.
+/// merges_i = 1 for a merging particle on its final portion all of whose receivers take it
+/// in full.
 #[kernel]
 pub fn merge_confirm(
     x: Field<Vec>,
@@ -118,11 +167,13 @@ pub fn merge_confirm(
     target_mass: Field<Real>,
     merging: Field<u32>,
     give_weight: Field<Real>,
+    give_mass: Field<Real>,
     merge_accept: Field<Real>,
     period: Param<Vec>,
     merges: Out<u32>,
 ) {
-    let mut ok = merging[i] == 1u32 && give_weight[i] > weight_floor(h[i], target_mass[i]);
+    let mut ok =
+        final_portion(m[i], give_mass[i], merging[i]) == 1u32 && give_weight[i] > weight_floor(h[i], target_mass[i]);
     if ok {
         for j in neighbors() {
             if j != i && merge_accept[j] > 0.0 {
@@ -137,7 +188,7 @@ pub fn merge_confirm(
 }
 
 /// The mass a receiver takes from the confirmed merges (in full) and the fraction it takes of
-/// every share offer (stage 2): share_accept_j = min(1, deficit left / share offers).
+/// every partial offer (stage 2): share_accept_j = min(1, capacity left / partial offers).
 #[kernel]
 pub fn share_acceptance(
     x: Field<Vec>,
@@ -149,6 +200,8 @@ pub fn share_acceptance(
     merges: Field<u32>,
     blend: Field<Real>,
     give_weight: Field<Real>,
+    give_mass: Field<Real>,
+    rate: Param<Real>,
     period: Param<Vec>,
     share_accept: Out<Real>,
 ) {
@@ -160,28 +213,30 @@ pub fn share_acceptance(
         for j in neighbors() {
             if j != i {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                let part = offer(
+                    give_mass[j],
+                    give_weight[j],
+                    weight_floor(h[j], target_mass[j]),
+                    wij,
+                    deficit,
+                );
                 if merges[j] == 1u32 {
-                    merged_in += offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
-                } else if class[j] == 2u32 {
-                    offered += offer(
-                        m[j] - target_mass[j],
-                        give_weight[j],
-                        weight_floor(h[j], target_mass[j]),
-                        wij,
-                        deficit,
-                    );
+                    merged_in += part;
+                } else if partial_giver(m[j], give_mass[j], merging[j]) == 1u32 {
+                    offered += part;
                 }
             }
         }
-        let left = max(deficit - merged_in, 0.0);
+        let left = max(capacity(m[i], target_mass[i], rate) - merged_in, 0.0);
         a = select(offered > left, left / max(offered, 1e-30), 1.0);
     }
     share_accept[i] = a;
 }
 
-/// The redistributed state: a receiver adds every confirmed merge offer and the accepted part
-/// of every share offer, with their momentum; a confirmed merging particle is removed (mass
-/// 0), a sharing one keeps what was not accepted.
+/// The redistributed state: a receiver adds every confirmed merge portion and the accepted
+/// part of every partial offer, with their momentum; a confirmed merging particle is removed
+/// (mass 0), a partial giver keeps what was not accepted. `gave` = 1 removed, 2 shared,
+/// 3 drained.
 #[kernel]
 pub fn redistribute_apply(
     x: Field<Vec>,
@@ -189,47 +244,36 @@ pub fn redistribute_apply(
     m: Field<Real>,
     v: Field<Vec>,
     target_mass: Field<Real>,
-    rho: Field<Real>,
     class: Field<u32>,
     merging: Field<u32>,
     merges: Field<u32>,
     blend: Field<Real>,
     give_weight: Field<Real>,
+    give_mass: Field<Real>,
     share_accept: Field<Real>,
     period: Param<Vec>,
     m_next: Out<Real>,
     v_next: Out<Vec>,
     gave: Out<u32>,
-    blend_next: Out<Real>,
-    blend_density: InOut<Real>,
 ) {
     m_next[i] = m[i];
     v_next[i] = v[i];
     gave[i] = 0u32;
-    blend_next[i] = blend[i];
-    let mut changed = false;
+    let own_floor = weight_floor(h[i], target_mass[i]);
     if merges[i] == 1u32 {
         m_next[i] = 0.0;
         gave[i] = 1u32;
-    } else if class[i] == 2u32 && merging[i] == 0u32 && give_weight[i] > weight_floor(h[i], target_mass[i]) {
-        let g = m[i] - target_mass[i];
+    } else if partial_giver(m[i], give_mass[i], merging[i]) == 1u32 && give_weight[i] > own_floor {
         let mut given = 0.0;
         for j in neighbors() {
             if j != i && share_accept[j] > 0.0 {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
-                given += offer(
-                    g,
-                    give_weight[i],
-                    weight_floor(h[i], target_mass[i]),
-                    wij,
-                    target_mass[j] - m[j],
-                ) * share_accept[j];
+                given += offer(give_mass[i], give_weight[i], own_floor, wij, target_mass[j] - m[j]) * share_accept[j];
             }
         }
         if given > 0.0 {
             m_next[i] = m[i] - given;
-            gave[i] = 2u32;
-            changed = true;
+            gave[i] = select(merging[i] == 1u32, 3u32, 2u32);
         }
     }
     if receiver(m[i], target_mass[i], class[i], merging[i], blend[i]) == 1u32 {
@@ -239,17 +283,18 @@ pub fn redistribute_apply(
         for j in neighbors() {
             if j != i {
                 let wij = w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+                let offered = offer(
+                    give_mass[j],
+                    give_weight[j],
+                    weight_floor(h[j], target_mass[j]),
+                    wij,
+                    deficit,
+                );
                 let mut part = 0.0;
                 if merges[j] == 1u32 {
-                    part = offer(m[j], give_weight[j], weight_floor(h[j], target_mass[j]), wij, deficit);
-                } else if class[j] == 2u32 && merging[j] == 0u32 {
-                    part = offer(
-                        m[j] - target_mass[j],
-                        give_weight[j],
-                        weight_floor(h[j], target_mass[j]),
-                        wij,
-                        deficit,
-                    ) * share_accept[i];
+                    part = offered;
+                } else if partial_giver(m[j], give_mass[j], merging[j]) == 1u32 {
+                    part = offered * share_accept[i];
                 }
                 gain += part;
                 momentum += part * v[j];
@@ -258,16 +303,11 @@ pub fn redistribute_apply(
         if gain > 0.0 {
             m_next[i] = m[i] + gain;
             v_next[i] = (m[i] * v[i] + momentum) / (m[i] + gain);
-            changed = true;
         }
-    }
-    if changed {
-        blend_next[i] = 1.0;
-        blend_density[i] = rho[i];
     }
 }
 
-/// The number of particles that gave `which` (1 merged away, 2 shared).
+/// The number of particles that gave `which` (1 merged away, 2 shared, 3 drained).
 #[kernel(reduce = sum)]
 pub fn gave_count(gave: Field<u32>, which: Param<u32>) -> u32 {
     select(gave[i] == which, 1u32, 0u32)

@@ -2,7 +2,9 @@
 //! scheme can supply another criterion (vorticity, a region) as its own kernels: anything
 //! that writes the `target_mass` field before classification.
 
-use super::surface_distance::{SURFACE_DENSITY_FRACTION, surface_distance_commit, surface_distance_step};
+use super::surface_distance::{
+    CENTROID_OFFSET, SURFACE_DENSITY_FRACTION, surface_distance_commit, surface_distance_step,
+};
 use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError, kernel};
 
 /// Target mass from the surface distance (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.2):
@@ -62,6 +64,14 @@ impl SurfaceDistanceSizing {
     /// distance can fall at once (a surface arrives) but rises by at most this much.
     pub const GROWTH_PER_STEP: f64 = 0.25;
 
+    /// The target mass at surface distance `d`, on the host: the formula of
+    /// [`target_mass_from_distance`].
+    pub fn target_mass_at(&self, d: f64, dim: u32) -> f64 {
+        let beyond = (d - self.coarsening_distance).max(0.0);
+        let ratio = (1.0 + self.grading * beyond / self.finest_spacing).clamp(1.0, self.spacing_ratio_max.max(1.0));
+        self.finest_mass * ratio.powi(dim as i32)
+    }
+
     /// Relaxations at the first adaptation: enough for the distance to cross the bound.
     fn first_iterations(&self) -> usize {
         ((self.distance_max / (0.5 * self.finest_support)).ceil() as usize).clamp(1, 400)
@@ -93,6 +103,8 @@ impl SizingFunction for SurfaceDistanceSizing {
                 .neighbors(None, ctx.neighbors)
                 .real("rest_density", ctx.rest_density)
                 .real("surface_fraction", SURFACE_DENSITY_FRACTION)
+                .real("merge_below", super::classify::MERGE_BELOW)
+                .real("centroid_offset", CENTROID_OFFSET)
                 .real("distance_max", self.distance_max)
                 .real("growth", growth)
                 .run(backend)?;

@@ -9,8 +9,18 @@ use adasph_runtime::kernel;
 /// The most children of one split: the pattern tables hold n = 2..=16.
 pub const MAX_CHILDREN: u32 = crate::split_patterns::MAX_CHILDREN as u32;
 
-/// successors_i: 0 for a particle merged away (mass 0), n = clamp(ceil(lambda), 2, 16) for
-/// one classified to split, else 1.
+/// The most children one pass makes of a particle: 2^d, its cell's sub-cells. A particle far
+/// above its target splits again once its children have blended. Patterns of more children
+/// spread them over the parent's whole cell, and where the parent's neighbours are smaller
+/// than it (and so closer than its own spacing) children land within a quarter of a finest
+/// spacing of them: the Martin & Moyce column with alpha = 16 diverged two steps after such
+/// splits.
+pub fn children_per_pass(dim: u32) -> u32 {
+    (1u32 << dim).min(MAX_CHILDREN)
+}
+
+/// successors_i: 0 for a particle merged away (mass 0), n = clamp(ceil(lambda), 2,
+/// `max_children`) for one classified to split, else 1.
 #[kernel]
 pub fn successor_count(
     m: Field<Real>,
@@ -47,21 +57,21 @@ pub fn successor_sources(
 /// After the gather every successor holds its parent's fields; a child of a split (its
 /// parent's `successors` >= 2) moves to x_p + h_p o_c and takes the mass fraction f_c (the
 /// last child the remainder, so the children's masses sum to the parent's), its support
-/// h_c = h_ref (m_c / m_ref)^(1/d), and starts blending from the parent's density.
+/// keeps the parent's support (commit.rs `relax_support` moves it to its own), and starts
+/// blending from the parent's density.
 #[kernel]
 pub fn place_children(
     child: Array<u32>,
     successors: Field<u32>,
     rho: Field<Real>,
+    h: Field<Real>,
     pattern_offsets: Array<Vec>,
     pattern_fractions: Array<Real>,
-    support_ref: Param<Real>,
-    mass_ref: Param<Real>,
     x: InOut<Vec>,
     m: InOut<Real>,
-    h: InOut<Real>,
     blend: InOut<Real>,
     blend_density: InOut<Real>,
+    blend_support: InOut<Real>,
 ) {
     let n = successors[i];
     if n >= 2u32 {
@@ -79,9 +89,9 @@ pub fn place_children(
             mass = parent_mass - others;
         }
         m[i] = mass;
-        h[i] = support_ref * powf(mass / mass_ref, 1.0 / to_real(DIM));
         blend[i] = 1.0;
         blend_density[i] = rho[i];
+        blend_support[i] = h[i];
     }
 }
 

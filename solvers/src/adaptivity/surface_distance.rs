@@ -6,19 +6,43 @@
 
 use adasph_runtime::kernel;
 
-/// A particle whose density is below this fraction of the rest density lies at the free
-/// surface: a wall's contribution completes the density of particles next to walls, so only
-/// particles that miss fluid neighbours qualify.
+/// A particle whose density is below this fraction of the rest density may lie at the free
+/// surface (a flat surface layer of the Martin & Moyce column sums about 0.92 rho0): a wall's
+/// contribution completes the density of particles next to walls, so only particles that
+/// miss fluid neighbours qualify, and the centroid test below tells them from the density
+/// errors where particle sizes change.
 pub const SURFACE_DENSITY_FRACTION: f64 = 0.95;
+
+/// The neighbour centroid of a surface particle lies at least this many supports away. A
+/// flat surface layer of a lattice with h = 2 dx: 0.046 (Wendland C4), 0.095 (cubic spline);
+/// a full neighbourhood of one size: 0.
+pub const CENTROID_OFFSET: f64 = 0.02;
 
 /// One relaxation of the surface distance: d_i = 0 at the surface, else
 /// min(d_max, min_j (d_j + |x_ij|), d_i + growth h_i).
+///
+/// A surface particle both lacks density (below `surface_fraction` rho0) and sees its
+/// neighbourhood to one side: the volume-weighted centroid of its neighbours,
+/// sum_j V_j W_ij x_ji / sum_j V_j W_ij with V_j = m_j / rho_j, lies more than
+/// `centroid_offset` h_i away. Density alone misleads inside the fluid, where particle sizes
+/// change or a particle drains: such errors come with neighbourhoods that are full all
+/// around, whose centroid stays put (an integral of W x over a full disc is zero, whatever the
+/// particles' sizes). Next to a wall the centroid moves off the wall while the wall completes
+/// the density. Two kinds of particles are never surface particles: one below `merge_below`
+/// of its last target mass is draining into its neighbours (merge.rs), and its density falls
+/// with its mass; one closer to a wall than half its support may miss a second wall's share
+/// of its density (the semi-analytic walls take the nearest wall only: a coarse particle in a
+/// corner of the Martin & Moyce tank sums 0.93 rho0).
 #[kernel]
 pub fn surface_distance_step(
     x: Field<Vec>,
     h: Field<Real>,
+    m: Field<Real>,
     rho: Field<Real>,
+    target_mass: Field<Real>,
     surface_distance: Field<Real>,
+    merge_below: Param<Real>,
+    centroid_offset: Param<Real>,
     rest_density: Param<Real>,
     surface_fraction: Param<Real>,
     distance_max: Param<Real>,
@@ -27,13 +51,24 @@ pub fn surface_distance_step(
     surface_distance_next: Out<Real>,
 ) {
     let mut d = distance_max;
+    let mut weights = 0.0;
+    let mut moment = vec_zero();
     for j in neighbors() {
+        let r = min_image(x[j] - x[i], period);
+        let vw = m[j] / rho[j] * w(r, 0.5 * (h[i] + h[j]));
+        weights += vw;
+        moment += vw * r;
         if j != i {
-            d = min(d, surface_distance[j] + length(min_image(x[i] - x[j], period)));
+            d = min(d, surface_distance[j] + length(r));
         }
     }
     d = min(d, surface_distance[i] + growth * h[i]);
-    if rho[i] < surface_fraction * rest_density {
+    let one_sided = length(moment) > centroid_offset * h[i] * weights;
+    if rho[i] < surface_fraction * rest_density
+        && one_sided
+        && m[i] >= merge_below * target_mass[i]
+        && sdf(x[i]) > 0.5 * h[i]
+    {
         d = 0.0;
     }
     surface_distance_next[i] = clamp(d, 0.0, distance_max);

@@ -8,12 +8,13 @@ pub mod pressure_solver;
 pub use iisph_solver::Iisph;
 pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
 
+use crate::adaptivity::graded_sampling::{graded_sampling, open_to_air};
 use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistanceSizing};
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
 use crate::neighbors::{NeighborError, NeighborSearch};
 use adasph_runtime::output::Checkpoint;
-use adasph_runtime::scene::{BoundaryMethod, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
+use adasph_runtime::scene::{BoundaryMethod, InitialSampling, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
     Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
     ParticleSet, RuntimeError,
@@ -153,6 +154,9 @@ pub fn lattice_mass(kind: adasph_runtime::SphKernelKind, dim: u32, dx: f64, h: f
     rho0 / sum
 }
 
+/// Steps that settle a graded start (`Simulation::settle`).
+const SETTLE_STEPS: u32 = 20;
+
 pub struct Simulation {
     scene: Scene,
     backend: Box<dyn Backend>,
@@ -168,6 +172,9 @@ pub struct Simulation {
     time: f64,
     step: u64,
     dt_previous: f64,
+    /// True while a graded start settles (`settle`): no gravity, no adaptation, and the
+    /// velocities are cleared after every step.
+    settling: bool,
     speed_limit: f64,
     /// 10 times the free-fall speed over the domain's height (WCSPH and artificial viscosity).
     speed_of_sound: f64,
@@ -277,6 +284,7 @@ impl Simulation {
             plan.add_module("periodic", PERIODIC_KERNELS)?;
         }
         let finest_mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
+        let mut graded = None;
         let adaptivity = match &scene.adaptivity {
             Some(spec) => {
                 let spacing = scene.particle_spacing;
@@ -289,6 +297,9 @@ impl Simulation {
                     spacing_ratio_max: spec.spacing_ratio_max(dim),
                     distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
                 };
+                if spec.initial_sampling == InitialSampling::Graded {
+                    graded = Some(graded_sampling(&scene, &sizing, &|p| open_to_air(&scene, &sdf, p)));
+                }
                 let a = Adaptivity::new(
                     b,
                     spec,
@@ -320,19 +331,26 @@ impl Simulation {
             particle_spacing: initial_spacing,
             ..scene.clone()
         };
-        let x = sampled.fluid_positions();
-        let v = sampled.fluid_velocities();
-        let n = x.len() / dim as usize;
+        let initial_support = scene.support_factor * initial_spacing;
+        let mass = lattice_mass(scene.kernel, dim, initial_spacing, initial_support, rho0);
+        let graded_start = graded.is_some();
+        let (x, v, m, support) = match graded {
+            Some(g) => (g.positions, g.velocities, g.masses, g.supports),
+            None => {
+                let x = sampled.fluid_positions();
+                let n = x.len() / dim as usize;
+                (x, sampled.fluid_velocities(), vec![mass; n], vec![initial_support; n])
+            }
+        };
+        let n = m.len();
         let fluid = match adaptivity {
             Some(_) => ParticleSet::allocate_with_capacity(b, &plan, n, 2 * n)?,
             None => ParticleSet::allocate(b, &plan, n)?,
         };
         fluid.upload(b, "x", &HostData::Vec(x))?;
-        fluid.upload(b, "v", &HostData::Vec(v.clone()))?;
-        let initial_support = scene.support_factor * initial_spacing;
-        let mass = lattice_mass(scene.kernel, dim, initial_spacing, initial_support, rho0);
-        fluid.upload(b, "m", &HostData::Real(vec![mass; n]))?;
-        fluid.upload(b, "h", &HostData::Real(vec![initial_support; n]))?;
+        fluid.upload(b, "v", &HostData::Vec(v))?;
+        fluid.upload(b, "m", &HostData::Real(m))?;
+        fluid.upload(b, "h", &HostData::Real(support))?;
         if let Some(a) = &adaptivity {
             for (name, value) in a.initial_fields() {
                 fluid.fill(b, name, adasph_runtime::ParamValue::Real(value))?;
@@ -344,7 +362,8 @@ impl Simulation {
         let margin = 4.0 * h;
         let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
         let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
-        Ok(Simulation {
+        let settle = graded_start && scene.fluid.iter().all(|b| b.velocity == [0.0; 3]);
+        let mut sim = Simulation {
             search: FluidSearch::new(dim, lo, hi, scene.periodic, scene.adaptivity.is_some()),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
             speed_of_sound,
@@ -360,7 +379,29 @@ impl Simulation {
             time: 0.0,
             step: 0,
             dt_previous: 0.0,
-        })
+            settling: false,
+        };
+        if settle {
+            sim.settle(SETTLE_STEPS)?;
+        }
+        Ok(sim)
+    }
+
+    /// Relaxes a graded start at rest: where particle sizes change, the summed density of the
+    /// sampled lattices errs by up to about 3 %, which the first pressure solve would turn into
+    /// velocities of e h / dt (3.5 m/s in the Martin & Moyce column at a/dx = 60). `steps`
+    /// steps without gravity and adaptation, each followed by clearing the velocities, move
+    /// the particles instead; time and step count then start from zero.
+    fn settle(&mut self, steps: u32) -> Result<(), SimulationError> {
+        self.settling = true;
+        for _ in 0..steps {
+            self.step()?;
+        }
+        self.settling = false;
+        self.time = 0.0;
+        self.step = 0;
+        self.dt_previous = 0.0;
+        Ok(())
     }
 
     pub fn scene(&self) -> &Scene {
@@ -484,9 +525,13 @@ impl Simulation {
         KernelLaunch::new(&gravity, &self.fluid)
             .vec(
                 "g",
-                self.scene
-                    .gravity
-                    .map(|c| c * self.scene.time.gravity_fraction(self.time)),
+                self.scene.gravity.map(|c| {
+                    if self.settling {
+                        0.0
+                    } else {
+                        c * self.scene.time.gravity_fraction(self.time)
+                    }
+                }),
             )
             .run(b)?;
         let v_max = KernelLaunch::new(&max_speed, &self.fluid)
@@ -554,6 +599,9 @@ impl Simulation {
         };
         let pressure = self.solver.pressure_step(&mut ctx)?;
         let b = self.backend.as_mut();
+        if let Some(a) = &self.adaptivity {
+            a.carry_draining(b, &self.fluid, nb)?;
+        }
         KernelLaunch::new(&advance_position, &self.fluid)
             .real("dt", dt)
             .run(b)?;
@@ -564,9 +612,12 @@ impl Simulation {
                 .run(b)?;
         }
         self.boundary.after_advance(b, &self.fluid)?;
+        if self.settling {
+            self.fluid.fill(b, "v", adasph_runtime::ParamValue::Vec([0.0; 3]))?;
+        }
         let adapt = match &mut self.adaptivity {
-            Some(a) => a.adapt(b, &mut self.fluid, nb)?,
-            None => AdaptStats {
+            Some(a) if !self.settling => a.adapt(b, &mut self.fluid, nb)?,
+            _ => AdaptStats {
                 min_mass: self.particle_mass,
                 max_mass: self.particle_mass,
                 ..AdaptStats::default()
