@@ -10,6 +10,7 @@ use adasph_runtime::{
     Backend, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParamValue, ParticleSet,
     RuntimeError, SphKernelKind, kernel,
 };
+use adasph_solvers::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
 use adasph_solvers::adaptivity::{Adaptivity, SizingContext, SizingFunction, SurfaceDistanceSizing};
 use adasph_solvers::neighbors::NeighborSearch;
 use adasph_solvers::simulation::lattice_mass;
@@ -372,6 +373,7 @@ fn surface_distance_is_the_distance_to_the_free_faces() {
             grading: 0.25,
             spacing_ratio_max: 1.0,
             distance_max: 0.2,
+            centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(SphKernelKind::WendlandC4, 2, 2.0),
         };
         let Some(mut s) = setup(sel, nx, ny, Box::new(sizing)) else {
             continue;

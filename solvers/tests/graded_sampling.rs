@@ -6,14 +6,16 @@ use adasph_runtime::BackendSelector;
 use adasph_runtime::scene::Scene;
 use adasph_solvers::adaptivity::SurfaceDistanceSizing;
 use adasph_solvers::adaptivity::graded_sampling::{graded_sampling, open_to_air};
+use adasph_solvers::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
 use adasph_solvers::simulation::{Simulation, lattice_mass};
 
-/// a/dx = 20 (the shipped scene is a/dx = 60).
+/// a/dx = 20 for the simulation test; the sampling test takes the shipped scene's a/dx = 60.
 const SPACING: f64 = 0.0028575;
+const SHIPPED_SPACING: f64 = 0.0009525;
 
-fn scene(extra: &[&str]) -> Scene {
+fn scene(spacing: f64, extra: &[&str]) -> Scene {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/dam_break_adaptive_2d.json");
-    let mut sets = vec![format!("particle_spacing={SPACING}")];
+    let mut sets = vec![format!("particle_spacing={spacing}")];
     sets.extend(extra.iter().map(|s| s.to_string()));
     Scene::load(&path, &sets).unwrap()
 }
@@ -22,20 +24,22 @@ fn sizing(scene: &Scene) -> SurfaceDistanceSizing {
     let spec = scene.adaptivity.as_ref().unwrap();
     let h = scene.support_radius();
     let dim = scene.dimension;
+    let spacing = scene.particle_spacing;
     SurfaceDistanceSizing {
-        finest_mass: lattice_mass(scene.kernel, dim, SPACING, h, scene.rest_density),
-        finest_spacing: SPACING,
+        finest_mass: lattice_mass(scene.kernel, dim, spacing, h, scene.rest_density),
+        finest_spacing: spacing,
         finest_support: h,
         coarsening_distance: spec.coarsening_distance_or_default(h),
         grading: spec.grading,
         spacing_ratio_max: spec.spacing_ratio_max(dim),
-        distance_max: spec.surface_distance_max_or_default(dim, SPACING, h),
+        distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
+        centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(scene.kernel, dim, scene.support_factor),
     }
 }
 
 #[test]
 fn graded_sampling_merges_the_finest_lattice_into_coarser_ones_away_from_free_faces() {
-    let scene = scene(&[]);
+    let scene = scene(SHIPPED_SPACING, &[]);
     let sizing = sizing(&scene);
     let sdf = scene.sdf_scene();
     let g = graded_sampling(&scene, &sizing, &|p| open_to_air(&scene, &sdf, p));
@@ -49,8 +53,8 @@ fn graded_sampling_merges_the_finest_lattice_into_coarser_ones_away_from_free_fa
         (total - n_fine as f64 * m_f).abs() <= 1e-12 * total,
         "{total} against {n_fine} x {m_f}"
     );
-    // 498 of 741 at a/dx = 20, 2038 of 7021 at a/dx = 60: the column is narrow.
-    assert!(4 * g.len() < 3 * n_fine, "{} particles for {n_fine}", g.len());
+    // 2383 of 7021 (at a/dx = 20, where the column is 20 spacings wide: 573 of 741).
+    assert!(5 * g.len() < 2 * n_fine, "{} particles for {n_fine}", g.len());
 
     // Levels 0, 1, 2 (alpha 16 in 2-D: spacings 1, 2, 4): mass 4^l m_f, support 2^l h_f,
     // at the centroid of the lattice points of the cell, so on the level's own lattice.
@@ -67,7 +71,7 @@ fn graded_sampling_merges_the_finest_lattice_into_coarser_ones_away_from_free_fa
         let (x, y) = (g.positions[2 * k], g.positions[2 * k + 1]);
         assert!(x > block.min[0] && x < block.max[0] && y > block.min[1] && y < block.max[1]);
         for (c, lo) in [(x, x_min), (y, y_min)] {
-            let cell = (c - lo) / SPACING - 0.5 * (width - 1.0);
+            let cell = (c - lo) / SHIPPED_SPACING - 0.5 * (width - 1.0);
             assert!(
                 (cell / width - (cell / width).round()).abs() < 1e-6,
                 "level {level} at {c}: not on its lattice"
@@ -100,8 +104,23 @@ fn graded_sampling_merges_the_finest_lattice_into_coarser_ones_away_from_free_fa
         "corner mass {}",
         g.masses[corner]
     );
-    // No particle is more than twice its target at its cell's closest point: none splits
-    // at the start.
+    // Every particle holds at most the target at its cell's lattice point closest to a free
+    // face (the top and the right; the left and the bottom are walls): lambda <= 1, in the
+    // keep band's middle.
+    let (x_max, y_max) = (
+        uniform.chunks(2).map(|p| p[0]).fold(f64::MIN, f64::max),
+        uniform.chunks(2).map(|p| p[1]).fold(f64::MIN, f64::max),
+    );
+    for k in 0..g.len() {
+        let half = 0.5 * (g.supports[k] / sizing.finest_support - 1.0) * SHIPPED_SPACING;
+        let d = (x_max - (g.positions[2 * k] + half)).min(y_max - (g.positions[2 * k + 1] + half));
+        let target = sizing.target_mass_at(d.max(0.0), 2);
+        assert!(
+            g.masses[k] <= target * (1.0 + 1e-9),
+            "mass {} above target {target} at {d}",
+            g.masses[k]
+        );
+    }
     eprintln!("graded: {} particles ({per_level:?} per level) for {n_fine}", g.len());
 }
 
@@ -111,15 +130,11 @@ fn a_graded_start_is_settled_at_rest() {
         let Some(backend) = test_backend(sel, 2) else {
             continue;
         };
-        let scene = scene(&[]);
+        let scene = scene(SPACING, &[]);
         let n_fine = scene.fluid_particle_count() as usize;
         let mut sim = Simulation::with_backend(scene, backend).unwrap();
         assert_eq!((sim.time(), sim.steps()), (0.0, 0), "{sel}");
-        assert!(
-            4 * sim.particles() < 3 * n_fine,
-            "{sel}: {} of {n_fine}",
-            sim.particles()
-        );
+        assert!(sim.particles() < n_fine, "{sel}: {} of {n_fine}", sim.particles());
         let st = sim.step().unwrap();
         assert_eq!(st.adapt.splits, 0, "{sel}: a graded start splits");
         // Unsettled, the level boundaries err by up to 2.6 % in density, and the first solve

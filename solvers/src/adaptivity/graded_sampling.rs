@@ -2,8 +2,12 @@
 //! sizing function asks for, instead of on one lattice that the adaptation must first merge
 //! or split. A block's finest lattice is merged in aligned cells of 2^l x 2^l (x 2^l)
 //! lattice points: a cell becomes one particle at their centroid, with their summed mass
-//! 2^(l d) m_f and the support 2^l h_f, when that mass is at most `SPLIT_ABOVE` times the
-//! target at the cell's point closest to a free face; otherwise it is divided into 2^d cells.
+//! 2^(l d) m_f and the support 2^l h_f, when that mass is at most the target at the cell's
+//! point closest to a free face; otherwise it is divided into 2^d cells. So every particle
+//! starts at lambda <= 1, in the middle of the keep band: accepting up to the split threshold
+//! (lambda = 2) put coarse particles at the edge of it, and the first small change of their
+//! surface distance split 32 of them at once in the Martin & Moyce column, which diverged
+//! three steps later.
 //! Each level is thus a lattice of its own spacing at the rest density (the lattice mass is
 //! scale-invariant for h proportional to the spacing), and the children of a cell hold
 //! exactly its mass.
@@ -12,7 +16,6 @@
 //! distance of a lattice point to a free face counts from the block's outermost layer, as the
 //! run's surface distance does (its surface particles are that layer).
 
-use super::classify::SPLIT_ABOVE;
 use super::sizing::SurfaceDistanceSizing;
 use adasph_runtime::scene::{FluidBlock, Scene};
 use adasph_runtime::{SVec, SdfScene};
@@ -135,9 +138,7 @@ impl BlockSampler<'_> {
         let inside = (0..self.dim).all(|k| first[k] + width <= count(k));
         let mass = self.sizing.finest_mass * (width as f64).powi(self.dim as i32);
         let last: [u64; 3] = std::array::from_fn(|k| (first[k] + width).min(count(k)) - 1);
-        if level == 0
-            || (inside && mass <= SPLIT_ABOVE * self.sizing.target_mass_at(self.distance(first, last), self.dim as u32))
-        {
+        if level == 0 || (inside && mass <= self.sizing.target_mass_at(self.distance(first, last), self.dim as u32)) {
             let s = self.spacing;
             for (k, &index) in first.iter().enumerate().take(self.dim) {
                 let centre = index as f64 + 0.5 * (width - 1) as f64 + self.lattice[k].1;

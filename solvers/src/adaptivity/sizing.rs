@@ -2,9 +2,7 @@
 //! scheme can supply another criterion (vorticity, a region) as its own kernels: anything
 //! that writes the `target_mass` field before classification.
 
-use super::surface_distance::{
-    CENTROID_OFFSET, SURFACE_DENSITY_FRACTION, surface_distance_commit, surface_distance_step,
-};
+use super::surface_distance::{SURFACE_DENSITY_FRACTION, surface_distance_commit, surface_distance_step};
 use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError, kernel};
 
 /// Target mass from the surface distance (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.2):
@@ -57,6 +55,9 @@ pub struct SurfaceDistanceSizing {
     pub grading: f64,
     pub spacing_ratio_max: f64,
     pub distance_max: f64,
+    /// The smallest neighbour-centroid offset of a surface particle, in supports
+    /// (`CENTROID_FRACTION` times `flat_surface_centroid_offset` of the scene's kernel).
+    pub centroid_offset: f64,
 }
 
 impl SurfaceDistanceSizing {
@@ -104,7 +105,7 @@ impl SizingFunction for SurfaceDistanceSizing {
                 .real("rest_density", ctx.rest_density)
                 .real("surface_fraction", SURFACE_DENSITY_FRACTION)
                 .real("merge_below", super::classify::MERGE_BELOW)
-                .real("centroid_offset", CENTROID_OFFSET)
+                .real("centroid_offset", self.centroid_offset)
                 .real("distance_max", self.distance_max)
                 .real("growth", growth)
                 .run(backend)?;

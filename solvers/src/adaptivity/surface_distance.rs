@@ -4,7 +4,8 @@
 //! smallest neighbour distance plus the pair's separation, one neighbourhood per step, with
 //! a bounded growth per step so that the sizing it drives changes smoothly in time.
 
-use adasph_runtime::kernel;
+use adasph_runtime::sph_kernel::w_of;
+use adasph_runtime::{SVec, SphKernelKind, kernel};
 
 /// A particle whose density is below this fraction of the rest density may lie at the free
 /// surface (a flat surface layer of the Martin & Moyce column sums about 0.92 rho0): a wall's
@@ -13,10 +14,34 @@ use adasph_runtime::kernel;
 /// errors where particle sizes change.
 pub const SURFACE_DENSITY_FRACTION: f64 = 0.95;
 
-/// The neighbour centroid of a surface particle lies at least this many supports away. A
-/// flat surface layer of a lattice with h = 2 dx: 0.046 (Wendland C4), 0.095 (cubic spline);
-/// a full neighbourhood of one size: 0.
-pub const CENTROID_OFFSET: f64 = 0.02;
+/// The neighbour centroid of a surface particle lies at least this fraction of the offset of
+/// a flat surface layer of the lattice away (`flat_surface_centroid_offset`: with h = 2 dx in
+/// 2-D, 0.046 h for Wendland C4 and 0.095 h for the cubic spline; a full neighbourhood of one
+/// size has none).
+pub const CENTROID_FRACTION: f64 = 0.5;
+
+/// |sum_j W_ij x_ji| / sum_j W_ij / h for the top layer of a half-space lattice of spacing dx
+/// with h = `support_factor` dx (the centroid offset of a flat free surface).
+pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_factor: f64) -> f64 {
+    let reach = support_factor.ceil() as i64 + 1;
+    let (mut weights, mut moment) = (0.0, 0.0);
+    let depth = if dim == 2 { 0..1 } else { -reach..reach + 1 };
+    for a in -reach..=reach {
+        for b in depth.clone() {
+            // The last axis points out of the fluid: only layers at or below the surface.
+            for c in -reach..=0 {
+                let w = if dim == 2 {
+                    w_of::<f64, 2>(kind, SVec([a as f64, c as f64]), support_factor)
+                } else {
+                    w_of::<f64, 3>(kind, SVec([a as f64, b as f64, c as f64]), support_factor)
+                };
+                weights += w;
+                moment += w * c as f64;
+            }
+        }
+    }
+    moment.abs() / weights / support_factor
+}
 
 /// One relaxation of the surface distance: d_i = 0 at the surface, else
 /// min(d_max, min_j (d_j + |x_ij|), d_i + growth h_i).
@@ -24,7 +49,7 @@ pub const CENTROID_OFFSET: f64 = 0.02;
 /// A surface particle both lacks density (below `surface_fraction` rho0) and sees its
 /// neighbourhood to one side: the volume-weighted centroid of its neighbours,
 /// sum_j V_j W_ij x_ji / sum_j V_j W_ij with V_j = m_j / rho_j, lies more than
-/// `centroid_offset` h_i away. Density alone misleads inside the fluid, where particle sizes
+/// `centroid_offset` h_i away (`CENTROID_FRACTION` of a flat surface's). Density alone misleads inside the fluid, where particle sizes
 /// change or a particle drains: such errors come with neighbourhoods that are full all
 /// around, whose centroid stays put (an integral of W x over a full disc is zero, whatever the
 /// particles' sizes). Next to a wall the centroid moves off the wall while the wall completes

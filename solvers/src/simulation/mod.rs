@@ -9,6 +9,7 @@ pub use iisph_solver::Iisph;
 pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
 
 use crate::adaptivity::graded_sampling::{graded_sampling, open_to_air};
+use crate::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
 use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistanceSizing};
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
@@ -296,6 +297,8 @@ impl Simulation {
                     grading: spec.grading,
                     spacing_ratio_max: spec.spacing_ratio_max(dim),
                     distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
+                    centroid_offset: CENTROID_FRACTION
+                        * flat_surface_centroid_offset(scene.kernel, dim, scene.support_factor),
                 };
                 if spec.initial_sampling == InitialSampling::Graded {
                     graded = Some(graded_sampling(&scene, &sizing, &|p| open_to_air(&scene, &sdf, p)));
