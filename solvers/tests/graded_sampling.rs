@@ -6,8 +6,7 @@ use adasph_runtime::BackendSelector;
 use adasph_runtime::scene::Scene;
 use adasph_solvers::adaptivity::SurfaceDistanceSizing;
 use adasph_solvers::adaptivity::graded_sampling::{graded_sampling, open_to_air};
-use adasph_solvers::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
-use adasph_solvers::simulation::{Simulation, lattice_mass};
+use adasph_solvers::simulation::Simulation;
 
 /// a/dx = 20 for the simulation test; the sampling test takes the shipped scene's a/dx = 60.
 const SPACING: f64 = 0.0028575;
@@ -21,20 +20,7 @@ fn scene(spacing: f64, extra: &[&str]) -> Scene {
 }
 
 fn sizing(scene: &Scene) -> SurfaceDistanceSizing {
-    let spec = scene.adaptivity.as_ref().unwrap();
-    let h = scene.support_radius();
-    let dim = scene.dimension;
-    let spacing = scene.particle_spacing;
-    SurfaceDistanceSizing {
-        finest_mass: lattice_mass(scene.kernel, dim, spacing, h, scene.rest_density),
-        finest_spacing: spacing,
-        finest_support: h,
-        coarsening_distance: spec.coarsening_distance_or_default(h),
-        grading: spec.grading,
-        spacing_ratio_max: spec.spacing_ratio_max(dim),
-        distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
-        centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(scene.kernel, dim, scene.support_factor),
-    }
+    SurfaceDistanceSizing::for_scene(scene, scene.adaptivity.as_ref().unwrap())
 }
 
 #[test]

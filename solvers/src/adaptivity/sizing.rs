@@ -2,7 +2,12 @@
 //! scheme can supply another criterion (vorticity, a region) as its own kernels: anything
 //! that writes the `target_mass` field before classification.
 
-use super::surface_distance::{SURFACE_DENSITY_FRACTION, surface_distance_commit, surface_distance_step};
+use super::surface_distance::{
+    CENTROID_FRACTION, SURFACE_DENSITY_FRACTION, flat_surface_centroid_offset, surface_distance_commit,
+    surface_distance_step,
+};
+use crate::simulation::lattice_mass;
+use adasph_runtime::scene::{AdaptivitySpec, Scene};
 use adasph_runtime::{Backend, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError, kernel};
 
 /// Target mass from the surface distance (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.2):
@@ -61,6 +66,21 @@ pub struct SurfaceDistanceSizing {
 }
 
 impl SurfaceDistanceSizing {
+    /// The default sizing of `scene` with its `adaptivity` settings `spec`.
+    pub fn for_scene(scene: &Scene, spec: &AdaptivitySpec) -> Self {
+        let (dim, spacing, h) = (scene.dimension, scene.particle_spacing, scene.support_radius());
+        SurfaceDistanceSizing {
+            finest_mass: lattice_mass(scene.kernel, dim, spacing, h, scene.rest_density),
+            finest_spacing: spacing,
+            finest_support: h,
+            coarsening_distance: spec.coarsening_distance_or_default(h),
+            grading: spec.grading,
+            spacing_ratio_max: spec.spacing_ratio_max(dim),
+            distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
+            centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(scene.kernel, dim, scene.support_factor),
+        }
+    }
+
     /// Growth of the surface distance per step, in units of the particle's support: the
     /// distance can fall at once (a surface arrives) but rises by at most this much.
     pub const GROWTH_PER_STEP: f64 = 0.25;

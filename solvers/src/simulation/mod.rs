@@ -9,7 +9,6 @@ pub use iisph_solver::Iisph;
 pub use pressure_solver::{Dfsph, PressureSolver, SolveReport, StepContext, Wcsph};
 
 use crate::adaptivity::graded_sampling::{graded_sampling, open_to_air};
-use crate::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
 use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistanceSizing};
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
@@ -288,18 +287,7 @@ impl Simulation {
         let mut graded = None;
         let adaptivity = match &scene.adaptivity {
             Some(spec) => {
-                let spacing = scene.particle_spacing;
-                let sizing = SurfaceDistanceSizing {
-                    finest_mass,
-                    finest_spacing: spacing,
-                    finest_support: h,
-                    coarsening_distance: spec.coarsening_distance_or_default(h),
-                    grading: spec.grading,
-                    spacing_ratio_max: spec.spacing_ratio_max(dim),
-                    distance_max: spec.surface_distance_max_or_default(dim, spacing, h),
-                    centroid_offset: CENTROID_FRACTION
-                        * flat_surface_centroid_offset(scene.kernel, dim, scene.support_factor),
-                };
+                let sizing = SurfaceDistanceSizing::for_scene(&scene, spec);
                 if spec.initial_sampling == InitialSampling::Graded {
                     graded = Some(graded_sampling(&scene, &sizing, &|p| open_to_air(&scene, &sdf, p)));
                 }
