@@ -1,9 +1,11 @@
 //! Which too-small particles merge this pass. A merging particle drains its mass and momentum
-//! into its neighbours over several passes and is then removed (Winchenbach, Hochstetter & Kolb 2017, Sec. 4.4: merging
-//! into the neighbourhood; see redistribute.rs). Two neighbouring candidates never merge in
-//! the same pass, so that every receiver's state is defined: a candidate merges only if its
-//! pseudo-random priority is the lowest among its candidate neighbours (a maximal independent
-//! set in expectation, which also bounds the merges per pass to about one per neighbourhood).
+//! into its neighbours over several passes and is then removed (Winchenbach, Hochstetter &
+//! Kolb 2017, Sec. 4.4: merging into the neighbourhood; see redistribute.rs). Two
+//! neighbouring candidates never merge in the same pass, so that every receiver's state is
+//! defined: a candidate merges only if it comes first among its candidate neighbours, the
+//! lightest relative to its target, ties going to a pseudo-random priority (a maximal
+//! independent set in expectation, which also bounds the merges per pass to about one per
+//! neighbourhood).
 //!
 //! Pairwise merging (a candidate and its nearest partner joined at their centre of mass) was
 //! tried first and dropped: on the Martin & Moyce column at a/dx = 60 with alpha = 16, its

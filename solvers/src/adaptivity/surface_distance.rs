@@ -25,9 +25,10 @@ pub const CENTROID_FRACTION: f64 = 0.5;
 pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_factor: f64) -> f64 {
     let reach = support_factor.ceil() as i64 + 1;
     let (mut weights, mut moment) = (0.0, 0.0);
-    let depth = if dim == 2 { 0..1 } else { -reach..reach + 1 };
+    // 2-D: one axis along the surface; 3-D: two.
+    let second_axis = if dim == 2 { 0..1 } else { -reach..reach + 1 };
     for a in -reach..=reach {
-        for b in depth.clone() {
+        for b in second_axis.clone() {
             // The last axis points out of the fluid: only layers at or below the surface.
             for c in -reach..=0 {
                 let w = if dim == 2 {
@@ -49,8 +50,8 @@ pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_facto
 /// A surface particle both lacks density (below `surface_fraction` rho0) and sees its
 /// neighbourhood to one side: the volume-weighted centroid of its neighbours,
 /// sum_j V_j W_ij x_ji / sum_j V_j W_ij with V_j = m_j / rho_j, lies more than
-/// `centroid_offset` h_i away (`CENTROID_FRACTION` of a flat surface's). Density alone misleads inside the fluid, where particle sizes
-/// change or a particle drains: such errors come with neighbourhoods that are full all
+/// `centroid_offset` h_i away (`CENTROID_FRACTION` of a flat surface's). Density alone
+/// misleads inside the fluid, where particle sizes change or a particle drains: such errors come with neighbourhoods that are full all
 /// around, whose centroid stays put (an integral of W x over a full disc is zero, whatever the
 /// particles' sizes). Next to a wall the centroid moves off the wall while the wall completes
 /// the density. Two kinds of particles are never surface particles: one below `merge_below`

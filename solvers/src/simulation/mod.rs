@@ -283,7 +283,6 @@ impl Simulation {
         if scene.periodic.contains(&true) {
             plan.add_module("periodic", PERIODIC_KERNELS)?;
         }
-        let finest_mass = lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0);
         let mut graded = None;
         let adaptivity = match &scene.adaptivity {
             Some(spec) => {
@@ -291,6 +290,7 @@ impl Simulation {
                 if spec.initial_sampling == InitialSampling::Graded {
                     graded = Some(graded_sampling(&scene, &sizing, &|p| open_to_air(&scene, &sdf, p)));
                 }
+                let finest_mass = sizing.finest_mass;
                 let a = Adaptivity::new(
                     b,
                     spec,
@@ -311,23 +311,23 @@ impl Simulation {
         };
         plan.validate()?;
 
-        // An adaptive scene samples its blocks at the initial spacing, which the adaptation
-        // then refines near the surface.
+        // A graded start comes sampled; otherwise every block is one lattice, of the initial
+        // spacing in an adaptive scene (refined near the surface by the adaptation).
         let initial_spacing = scene
             .adaptivity
             .as_ref()
             .and_then(|a| a.initial_spacing)
             .unwrap_or(scene.particle_spacing);
-        let sampled = Scene {
-            particle_spacing: initial_spacing,
-            ..scene.clone()
-        };
         let initial_support = scene.support_factor * initial_spacing;
         let mass = lattice_mass(scene.kernel, dim, initial_spacing, initial_support, rho0);
         let graded_start = graded.is_some();
         let (x, v, m, support) = match graded {
             Some(g) => (g.positions, g.velocities, g.masses, g.supports),
             None => {
+                let sampled = Scene {
+                    particle_spacing: initial_spacing,
+                    ..scene.clone()
+                };
                 let x = sampled.fluid_positions();
                 let n = x.len() / dim as usize;
                 (x, sampled.fluid_velocities(), vec![mass; n], vec![initial_support; n])
