@@ -50,20 +50,17 @@ pub fn dfsph_density_pressure(
     boundary_gradient: Field<Vec>,
     rho0: Param<Real>,
     dt: Param<Real>,
+    support_mass_density: Param<Real>,
     period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
-    let mut mass = 0.0;
-    let mut count = 0u32;
     for j in neighbors() {
         rate += m[j] * dot(v[i] - v[j], grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j])));
-        mass += m[j];
-        count += 1u32;
     }
-    let e = max(rho[i] + dt * rate - rho0, 0.0) * own_pressure_weight(m[i], mass, count);
+    let e = max(rho[i] + dt * rate - rho0, 0.0) * own_pressure_weight(m[i], h[i], support_mass_density);
     deviation[i] = e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / (dt * dt);
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
@@ -86,6 +83,7 @@ pub fn dfsph_divergence_pressure(
     rho0: Param<Real>,
     dt: Param<Real>,
     min_neighbors: Param<u32>,
+    support_mass_density: Param<Real>,
     period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
@@ -93,14 +91,10 @@ pub fn dfsph_divergence_pressure(
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     let mut count = 0u32;
-    let mut mass = 0.0;
-    let mut listed = 0u32;
     for j in neighbors() {
         let r = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
         rate += m[j] * dot(v[i] - v[j], grad_w(r, hij));
-        mass += m[j];
-        listed += 1u32;
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many
         // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
         // decides, so counting them would flip this threshold between backends.
@@ -108,7 +102,7 @@ pub fn dfsph_divergence_pressure(
             count += 1u32;
         }
     }
-    let e = select(count > min_neighbors, max(rate, 0.0), 0.0) * own_pressure_weight(m[i], mass, listed);
+    let e = select(count > min_neighbors, max(rate, 0.0), 0.0) * own_pressure_weight(m[i], h[i], support_mass_density);
     deviation[i] = dt * e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);

@@ -95,6 +95,7 @@ pub fn iisph_pressure_iteration(
     rho0: Param<Real>,
     dt: Param<Real>,
     omega: Param<Real>,
+    support_mass_density: Param<Real>,
     period: Param<Vec>,
     p: Out<Real>,
     deviation: Out<Real>,
@@ -102,19 +103,15 @@ pub fn iisph_pressure_iteration(
     // d_ji p_i = dji_pi grad W_ij.
     let dji_pi = dt * dt * m[i] / (rho[i] * rho[i]) * p_l[i];
     let mut r = dot(dij_pj[i], boundary_gradient[i]);
-    let mut mass = 0.0;
-    let mut count = 0u32;
     for j in neighbors() {
         let gw = grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
         let others = dij_pj[j] - dji_pi * gw;
         r += m[j] * dot(dij_pj[i] - p_l[j] * d_ii[j] - others, gw);
-        mass += m[j];
-        count += 1u32;
     }
     let mut pressure = 0.0;
     if abs(a_ii[i]) > 0.0 {
         pressure = max((1.0 - omega) * p_l[i] + omega / a_ii[i] * (rho0 - rho_adv[i] - r), 0.0)
-            * own_pressure_weight(m[i], mass, count);
+            * own_pressure_weight(m[i], h[i], support_mass_density);
     }
     p[i] = pressure;
     deviation[i] = select(pressure > 0.0, (rho_adv[i] + a_ii[i] * pressure + r) / rho0 - 1.0, 0.0);

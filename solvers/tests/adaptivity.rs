@@ -6,9 +6,10 @@
 
 use adasph_backends::test_backend;
 use adasph_runtime::scene::{AdaptivitySpec, SplitPatternChoice};
+use adasph_runtime::sph_kernel::w_of;
 use adasph_runtime::{
     Backend, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParamValue, ParticleSet,
-    RuntimeError, SphKernelKind, kernel,
+    RuntimeError, SVec, SphKernelKind, kernel,
 };
 use adasph_solvers::adaptivity::surface_distance::{CENTROID_FRACTION, flat_surface_centroid_offset};
 use adasph_solvers::adaptivity::{Adaptivity, SizingContext, SizingFunction, SurfaceDistanceSizing};
@@ -319,20 +320,21 @@ fn splitting_places_children_by_the_pattern() {
                     "{sel}: child mass {} want {mc}",
                     m[k]
                 );
-                // A child starts with its parent's support and blending.
+                // A child starts with the support of its mass, h_f (m_c / m_f)^(1/2) (floored
+                // at half the finest mass), and blending.
+                let own = s.h * (mc.max(0.5 * s.mass) / s.mass).sqrt();
                 assert!(
-                    (h[k] - s.h).abs() <= 1e-6 * s.h,
-                    "{sel}: child support {} want {}",
-                    h[k],
-                    s.h
+                    (h[k] - own).abs() <= 1e-5 * own,
+                    "{sel}: child support {} want {own}",
+                    h[k]
                 );
                 assert_eq!(blend[k], 1.0, "{sel}: a child starts blending");
             }
         }
-        // Over the blend the children's supports move to their own, h_f (m_c / m_f)^(1/2),
-        // linearly in the blend weight (half-way after half the blend), and none splits
-        // again while it blends (this sizing asks every left particle for a quarter of its
-        // mass, so they would).
+        // Over the blend the children keep the support of their mass, their blend weight
+        // falls linearly (half-way after half the blend), and none splits again while it
+        // blends (this sizing asks every left particle for a quarter of its mass, so they
+        // would).
         for pass_number in 1..BLEND_STEPS {
             let st = pass(&mut s);
             assert_eq!(st.splits, 0, "{sel}: a blending child split in pass {pass_number}");
@@ -340,12 +342,17 @@ fn splitting_places_children_by_the_pattern() {
                 let m = real(&s.fluid, s.backend.as_mut(), "m");
                 let h = real(&s.fluid, s.backend.as_mut(), "h");
                 let blend = real(&s.fluid, s.backend.as_mut(), "blend");
-                let children: Vec<usize> = (0..s.fluid.len()).filter(|&k| blend[k] > 0.0).collect();
+                let x = real(&s.fluid, s.backend.as_mut(), "x");
+                // The 20 children, and the 5 neighbours of the next column (blending.rs).
+                let children: Vec<usize> = (0..s.fluid.len())
+                    .filter(|&k| blend[k] > 0.0 && x[2 * k] < SPACING)
+                    .collect();
                 assert_eq!(children.len(), 20, "{sel}");
+                assert_eq!(blend.iter().filter(|&&b| b > 0.0).count(), 25, "{sel}");
                 for k in children {
                     assert!((blend[k] - 0.5).abs() <= 1e-6, "{sel}: blend {}", blend[k]);
                     let own = s.h * (m[k].max(0.5 * s.mass) / s.mass).sqrt();
-                    let want = own + 0.5 * (s.h - own);
+                    let want = own;
                     assert!(
                         (h[k] - want).abs() <= 1e-5 * want,
                         "{sel}: support {} want {want}",
@@ -357,8 +364,118 @@ fn splitting_places_children_by_the_pattern() {
     }
 }
 
+/// rho_i = sum_j m_j W(x_i - x_j, (h_i + h_j) / 2) over every pair, self included: the
+/// brute-force O(n^2) sum.
+fn summed_density(set: &ParticleSet, b: &mut dyn Backend) -> Vec<f64> {
+    let (x, m, h) = (real(set, b, "x"), real(set, b, "m"), real(set, b, "h"));
+    (0..m.len())
+        .map(|i| {
+            (0..m.len())
+                .map(|j| {
+                    let r = SVec::<f64, 2>([x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]]);
+                    m[j] * w_of::<f64, 2>(SphKernelKind::WendlandC4, r, 0.5 * (h[i] + h[j]))
+                })
+                .sum()
+        })
+        .collect()
+}
+
+#[test]
+fn split_density_jumps_are_blended_out() {
+    for sel in BackendSelector::ALL {
+        let sizing = RegionSizing {
+            split_x: SPACING,
+            left_ratio: 0.25,
+            right_ratio: 1.0,
+        };
+        let Some(mut s) = setup(sel, 6, 5, Box::new(sizing)) else {
+            continue;
+        };
+        // Densities before the split: distinct per particle, so that a child that took the
+        // wrong parent's or a neighbour that took another's would show.
+        let before: Vec<f64> = (0..30).map(|k| REST_DENSITY * (1.0 + 1e-3 * k as f64)).collect();
+        s.fluid
+            .upload(s.backend.as_mut(), "rho", &HostData::Real(before.clone()))
+            .unwrap();
+        let x_before = real(&s.fluid, s.backend.as_mut(), "x");
+        let summed_before = summed_density(&s.fluid, s.backend.as_mut());
+        let parents: Vec<usize> = (0..30).filter(|&k| x_before[2 * k] < SPACING).collect();
+        assert_eq!(pass(&mut s).splits, 5, "{sel}");
+        let b = s.backend.as_mut();
+        let (x, blend) = (real(&s.fluid, b, "x"), real(&s.fluid, b, "blend"));
+        // What each particle read before the split: a child its parent's density (the
+        // nearest parent position), a kept particle its own (it is at its old position).
+        let origin: Vec<usize> = (0..s.fluid.len())
+            .map(|k| {
+                let d2 = |q: usize| (x[2 * k] - x_before[2 * q]).powi(2) + (x[2 * k + 1] - x_before[2 * q + 1]).powi(2);
+                (0..30).min_by(|&a, &c| d2(a).total_cmp(&d2(c))).unwrap()
+            })
+            .collect();
+        let reference: Vec<f64> = origin.iter().map(|&q| before[q]).collect();
+        // Blending: the 20 children and every kept particle within a support of a parent.
+        let mut blending_kept = 0;
+        for k in 0..s.fluid.len() {
+            let to_parent = parents
+                .iter()
+                .map(|&q| ((x[2 * k] - x_before[2 * q]).powi(2) + (x[2 * k + 1] - x_before[2 * q + 1]).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            if x[2 * k] > SPACING && to_parent < 0.98 * s.h {
+                assert_eq!(
+                    blend[k], 1.0,
+                    "{sel}: a neighbour of a split at {to_parent} does not blend"
+                );
+                blending_kept += 1;
+            }
+            if x[2 * k] > SPACING && to_parent > 1.02 * s.h {
+                assert_eq!(blend[k], 0.0, "{sel}: a particle {to_parent} from every split blends");
+            }
+        }
+        // The next column's 5 (one spacing and the diagonal, 0.71 h, from a parent).
+        assert_eq!(blending_kept, 5, "{sel}");
+        // First summation after the split: the jump is hidden in full. Then it fades by
+        // 1 / blend_steps per pass: rho = rho_sum + beta (rho_before - rho_sum_first).
+        let first = summed_density(&s.fluid, b);
+        let tol = 10.0 * tolerance(sel) * REST_DENSITY;
+        for pass_number in 0..3 {
+            let b = s.backend.as_mut();
+            let sum = summed_density(&s.fluid, b);
+            s.fluid.upload(b, "rho", &HostData::Real(sum.clone())).unwrap();
+            s.adaptivity.blend_density(b, &s.fluid).unwrap();
+            let (rho, blend) = (real(&s.fluid, b, "rho"), real(&s.fluid, b, "blend"));
+            for k in 0..rho.len() {
+                let want = if blend[k] > 0.0 {
+                    assert!(
+                        (blend[k] - (1.0 - pass_number as f64 / BLEND_STEPS as f64)).abs() < 1e-6,
+                        "{sel}"
+                    );
+                    sum[k] + blend[k] * (reference[k] - first[k])
+                } else {
+                    sum[k]
+                };
+                assert!(
+                    (rho[k] - want).abs() <= tol,
+                    "{sel} pass {pass_number}: rho {} want {want}",
+                    rho[k]
+                );
+            }
+            // The jump is real: the split moved the summed density of some child or neighbour
+            // by more than 0.5 % (the regular 2-D pattern of 4 errs by up to 4.8 %).
+            if pass_number == 0 {
+                let jump = (0..rho.len())
+                    .filter(|&k| blend[k] > 0.0)
+                    .map(|k| (first[k] - summed_before[origin[k]]).abs())
+                    .fold(0.0, f64::max);
+                assert!(jump > 5.0, "{sel}: largest jump {jump}");
+            }
+            // Keep the rho of the blend (the next pass's neighbours would start from it), and
+            // advance the blend; the children do not split again while they blend.
+            assert_eq!(pass(&mut s).splits, 0, "{sel}");
+        }
+    }
+}
+
 /// `adaptivity.blend_steps` (its default).
-const BLEND_STEPS: u32 = 10;
+const BLEND_STEPS: u32 = 30;
 
 #[test]
 fn surface_distance_is_the_distance_to_the_free_faces() {

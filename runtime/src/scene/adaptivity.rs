@@ -50,7 +50,8 @@ pub struct AdaptivitySpec {
     pub initial_spacing: Option<f64>,
     /// Split pattern (default `optimised`).
     pub split_pattern: SplitPatternChoice,
-    /// Steps over which a split particle's density is blended from its parent's (10).
+    /// Steps over which the density jump of a split is blended out (30: on the Martin & Moyce
+    /// column with alpha = 16, 10 and 20 diverged, 30 and 50 ran; docs/adaptivity.md).
     pub blend_steps: u32,
     /// Mass moves gradually (100): one pass moves at most 1 / `transfer_steps` of a giver's
     /// local particle mass, and a receiver takes at most that fraction of its own mass.
@@ -72,7 +73,7 @@ impl Default for AdaptivitySpec {
             initial_sampling: InitialSampling::Graded,
             initial_spacing: None,
             split_pattern: SplitPatternChoice::Optimised,
-            blend_steps: 10,
+            blend_steps: 30,
             transfer_steps: 100,
             blend_viscosity: 0.2,
             every: 1,

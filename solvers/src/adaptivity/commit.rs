@@ -22,28 +22,23 @@ pub fn support_of_mass(m: Real, support_ref: Real, mass_ref: Real, floor: Real) 
     support_ref * powf(max(m, floor * mass_ref) / mass_ref, 1.0 / to_real(DIM))
 }
 
-/// Each particle's support from its mass (`support_of_mass`). A split child (still blending,
-/// weight beta) takes h = h(m) + beta (h_parent - h(m)): it starts with its parent's support,
-/// so that the children first sum to nearly the parent's density field, and reaches its own
-/// when its blend ends (a child with its own support at once, next to coarse neighbours, sums
-/// a density several per cent off, which the pressure solve turns into velocities of e h /
-/// dt). A merge candidate's support never shrinks: a particle draining into its neighbours
-/// keeps the neighbourhood, and with it the density estimate, that its neighbours see, and its
-/// share of their density fades with its mass alone.
+/// Each particle's support from its mass (`support_of_mass`). A merge candidate's support
+/// never shrinks: a particle draining into its neighbours keeps the neighbourhood, and with it
+/// the density estimate, that its neighbours see, and its share of their density fades with
+/// its mass alone. Split children take their own support when they are placed (split.rs): the
+/// optimised patterns are optimised for it, and the density jump it makes is blended out
+/// (blending.rs).
 #[kernel]
 pub fn relax_support(
     m: Field<Real>,
     class: Field<u32>,
-    blend: Field<Real>,
-    blend_support: Field<Real>,
     support_ref: Param<Real>,
     mass_ref: Param<Real>,
     floor: Param<Real>,
     h: InOut<Real>,
 ) {
     let s = support_of_mass(m[i], support_ref, mass_ref, floor);
-    let next = s + max(blend[i], 0.0) * (blend_support[i] - s);
-    h[i] = select(class[i] == 3u32, max(next, h[i]), next);
+    h[i] = select(class[i] == 3u32, max(s, h[i]), s);
 }
 
 /// The smallest particle mass.

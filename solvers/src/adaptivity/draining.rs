@@ -18,24 +18,21 @@ pub fn drain_velocity_change(
     v: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
+    support_mass_density: Param<Real>,
     period: Param<Vec>,
     drain_dv: Out<Vec>,
     drain_norm: Out<Real>,
 ) {
     let mut s = 0.0;
     let mut momentum = vec_zero();
-    let mut mass = 0.0;
-    let mut count = 0u32;
     for j in neighbors() {
-        mass += m[j];
-        count += 1u32;
         if j != i {
             let mw = m[j] * w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
             s += mw;
             momentum += mw * v[j];
         }
     }
-    let lightness = 1.0 - own_pressure_weight(m[i], mass, count);
+    let lightness = 1.0 - own_pressure_weight(m[i], h[i], support_mass_density);
     let mut dv = vec_zero();
     if lightness > 0.0 && s > 0.0 {
         dv = lightness * (momentum / s - v[i]);

@@ -23,7 +23,7 @@ use adasph_runtime::{
     Backend, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError,
     SphKernelKind,
 };
-use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count};
+use blending::{apply_blend_density, blend_decay, blend_split_neighbours, blend_viscosity, blending_count};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
 use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
 use draining::{drain_momentum, drain_velocity_change};
@@ -82,6 +82,7 @@ pub const KERNELS: &[&KernelMeta] = &[
     &place_children,
     &split_count,
     &apply_blend_density,
+    &blend_split_neighbours,
     &blend_viscosity,
     &blend_decay,
     &blending_count,
@@ -199,9 +200,14 @@ impl Adaptivity {
         fluid: &ParticleSet,
         neighbors: NeighborBuffers,
     ) -> Result<(), RuntimeError> {
-        for k in [&drain_velocity_change, &drain_momentum] {
-            KernelLaunch::new(k, fluid).neighbors(None, neighbors).run(backend)?;
-        }
+        let support_mass_density = self.mass_ref / self.support_ref.powi(backend.dim() as i32);
+        KernelLaunch::new(&drain_velocity_change, fluid)
+            .neighbors(None, neighbors)
+            .real("support_mass_density", support_mass_density)
+            .run(backend)?;
+        KernelLaunch::new(&drain_momentum, fluid)
+            .neighbors(None, neighbors)
+            .run(backend)?;
         Ok(())
     }
 
@@ -313,6 +319,11 @@ impl Adaptivity {
         if stats.splits == 0 && stats.merges == 0 {
             return Ok(());
         }
+        if stats.splits > 0 {
+            KernelLaunch::new(&blend_split_neighbours, fluid)
+                .neighbors(None, nb)
+                .run(backend)?;
+        }
         let first = self.first_successor.ensure(backend, ElemType::U32, n + 1)?;
         let successors = fluid
             .buffer("successors")
@@ -333,6 +344,9 @@ impl Adaptivity {
             .buffer("child", child)
             .buffer("pattern_offsets", self.pattern_offsets)
             .buffer("pattern_fractions", self.pattern_fractions)
+            .real("support_ref", self.support_ref)
+            .real("mass_ref", self.mass_ref)
+            .real("floor", SUPPORT_MASS_FLOOR)
             .run(backend)?;
         Ok(())
     }

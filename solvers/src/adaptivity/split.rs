@@ -4,6 +4,7 @@
 //! scatter writes each successor's source and child number, the set is gathered into its new
 //! order, and the children are moved to their pattern positions with their mass fractions.
 
+use super::commit::support_of_mass;
 use adasph_runtime::kernel;
 
 /// The most children of one split: the pattern tables hold n = 2..=16.
@@ -56,22 +57,24 @@ pub fn successor_sources(
 
 /// After the gather every successor holds its parent's fields; a child of a split (its
 /// parent's `successors` >= 2) moves to x_p + h_p o_c and takes the mass fraction f_c (the
-/// last child the remainder, so the children's masses sum to the parent's), its support
-/// keeps the parent's support (commit.rs `relax_support` moves it to its own), and starts
-/// blending from the parent's density.
+/// last child the remainder, so the children's masses sum to the parent's), takes the
+/// support of its mass (commit.rs `support_of_mass`), and starts blending from the parent's
+/// density (blending.rs).
 #[kernel]
 pub fn place_children(
     child: Array<u32>,
     successors: Field<u32>,
     rho: Field<Real>,
-    h: Field<Real>,
     pattern_offsets: Array<Vec>,
     pattern_fractions: Array<Real>,
+    support_ref: Param<Real>,
+    mass_ref: Param<Real>,
+    floor: Param<Real>,
     x: InOut<Vec>,
     m: InOut<Real>,
     blend: InOut<Real>,
     blend_density: InOut<Real>,
-    blend_support: InOut<Real>,
+    h: InOut<Real>,
 ) {
     let n = successors[i];
     if n >= 2u32 {
@@ -91,7 +94,7 @@ pub fn place_children(
         m[i] = mass;
         blend[i] = 1.0;
         blend_density[i] = rho[i];
-        blend_support[i] = h[i];
+        h[i] = support_of_mass(mass, support_ref, mass_ref, floor);
     }
 }
 

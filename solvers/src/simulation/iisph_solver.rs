@@ -92,6 +92,7 @@ impl PressureSolver for Iisph {
                 .real("rho0", ctx.rest_density)
                 .real("dt", ctx.dt)
                 .real("omega", self.omega)
+                .real("support_mass_density", ctx.support_mass_density)
                 .neighbors(None, ctx.neighbors)
                 .run(&mut *ctx.backend)?;
             let sum = KernelLaunch::new(&deviation_sum, ctx.fluid).run(&mut *ctx.backend)?;

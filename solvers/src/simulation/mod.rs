@@ -169,6 +169,8 @@ pub struct Simulation {
     adaptivity: Option<Adaptivity>,
     /// The uniform particle mass, for the min/max mass columns without adaptivity.
     particle_mass: f64,
+    /// m / h^d of a rest lattice, the same at every spacing (`own_pressure_weight`).
+    support_mass_density: f64,
     time: f64,
     step: u64,
     dt_previous: f64,
@@ -354,6 +356,8 @@ impl Simulation {
         let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
         let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
         let settle = graded_start && scene.fluid.iter().all(|b| b.velocity == [0.0; 3]);
+        let support_mass_density =
+            lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0) / h.powi(dim as i32);
         let mut sim = Simulation {
             search: FluidSearch::new(dim, lo, hi, scene.periodic, scene.adaptivity.is_some()),
             speed_limit: 50.0 * (v_free_fall + v0) + 10.0,
@@ -367,6 +371,7 @@ impl Simulation {
             viscosity,
             adaptivity,
             particle_mass: mass,
+            support_mass_density,
             time: 0.0,
             step: 0,
             dt_previous: 0.0,
@@ -508,6 +513,7 @@ impl Simulation {
             dt: self.dt_previous,
             dt_previous: self.dt_previous,
             density_error_percent,
+            support_mass_density: self.support_mass_density,
         };
         let divergence = self.solver.prepare(&mut ctx)?;
 
@@ -587,6 +593,7 @@ impl Simulation {
             dt,
             dt_previous: self.dt_previous,
             density_error_percent,
+            support_mass_density: self.support_mass_density,
         };
         let pressure = self.solver.pressure_step(&mut ctx)?;
         let b = self.backend.as_mut();

@@ -20,6 +20,8 @@ pub struct StepContext<'a> {
     pub dt_previous: f64,
     /// 100 mean max(rho / rho0 - 1, 0) of the densities at the start of the step.
     pub density_error_percent: f64,
+    /// m / h^d of a rest lattice (`own_pressure_weight`).
+    pub support_mass_density: f64,
 }
 
 /// Iterations and the final error of a solve.
@@ -169,6 +171,7 @@ impl Dfsph {
         let mut launch = KernelLaunch::new(solve.kernel, ctx.fluid)
             .real("rho0", ctx.rest_density)
             .real("dt", ctx.dt)
+            .real("support_mass_density", ctx.support_mass_density)
             .neighbors(None, ctx.neighbors);
         if let Some(min_neighbors) = solve.min_neighbors {
             launch = launch.u32("min_neighbors", min_neighbors);
