@@ -969,7 +969,7 @@ fn adaptivity_block_enables_the_module_with_defaults() {
         .as_ref()
         .expect("the adaptive scene has an adaptivity block");
     assert_eq!(scene.boundary.method, BoundaryMethod::Sdf);
-    assert_eq!(a.blend_steps, 10);
+    assert_eq!(a.blend_steps, 30);
     // alpha^(1/d): the coarsest spacing over the finest.
     assert!((a.spacing_ratio_max(2) - a.alpha.sqrt()).abs() < 1e-12);
     let h = scene.support_radius();

@@ -89,6 +89,7 @@ fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunct
         ("m", ElemType::Real),
         ("h", ElemType::Real),
         ("rho", ElemType::Real),
+        ("boundary_density", ElemType::Real),
     ] {
         plan.initialise(name, ty).unwrap();
     }
@@ -112,6 +113,8 @@ fn setup(sel: BackendSelector, nx: usize, ny: usize, sizing: Box<dyn SizingFunct
     fluid.upload(b, "m", &HostData::Real(vec![mass; n])).unwrap();
     fluid.upload(b, "h", &HostData::Real(vec![h; n])).unwrap();
     fluid.fill(b, "rho", ParamValue::Real(REST_DENSITY)).unwrap();
+    // No walls.
+    fluid.fill(b, "boundary_density", ParamValue::Real(0.0)).unwrap();
     for (name, value) in adaptivity.initial_fields() {
         fluid.fill(b, name, ParamValue::Real(value)).unwrap();
     }
@@ -391,11 +394,11 @@ fn split_density_jumps_are_blended_out() {
         let Some(mut s) = setup(sel, 6, 5, Box::new(sizing)) else {
             continue;
         };
-        // Densities before the split: distinct per particle, so that a child that took the
-        // wrong parent's or a neighbour that took another's would show.
+        // The step's densities, distinct per particle: the blend must not start from them but
+        // from the density summed at the pass (the block's free edges sum less than rho0).
         let before: Vec<f64> = (0..30).map(|k| REST_DENSITY * (1.0 + 1e-3 * k as f64)).collect();
         s.fluid
-            .upload(s.backend.as_mut(), "rho", &HostData::Real(before.clone()))
+            .upload(s.backend.as_mut(), "rho", &HostData::Real(before))
             .unwrap();
         let x_before = real(&s.fluid, s.backend.as_mut(), "x");
         let summed_before = summed_density(&s.fluid, s.backend.as_mut());
@@ -403,7 +406,7 @@ fn split_density_jumps_are_blended_out() {
         assert_eq!(pass(&mut s).splits, 5, "{sel}");
         let b = s.backend.as_mut();
         let (x, blend) = (real(&s.fluid, b, "x"), real(&s.fluid, b, "blend"));
-        // What each particle read before the split: a child its parent's density (the
+        // What each particle summed before the split: a child its parent's density (the
         // nearest parent position), a kept particle its own (it is at its old position).
         let origin: Vec<usize> = (0..s.fluid.len())
             .map(|k| {
@@ -411,7 +414,7 @@ fn split_density_jumps_are_blended_out() {
                 (0..30).min_by(|&a, &c| d2(a).total_cmp(&d2(c))).unwrap()
             })
             .collect();
-        let reference: Vec<f64> = origin.iter().map(|&q| before[q]).collect();
+        let reference: Vec<f64> = origin.iter().map(|&q| summed_before[q]).collect();
         // Blending: the 20 children and every kept particle within a support of a parent.
         let mut blending_kept = 0;
         for k in 0..s.fluid.len() {
@@ -433,7 +436,7 @@ fn split_density_jumps_are_blended_out() {
         // The next column's 5 (one spacing and the diagonal, 0.71 h, from a parent).
         assert_eq!(blending_kept, 5, "{sel}");
         // First summation after the split: the jump is hidden in full. Then it fades by
-        // 1 / blend_steps per pass: rho = rho_sum + beta (rho_before - rho_sum_first).
+        // 1 / blend_steps per pass: rho = rho_sum + beta (rho_pre - rho_sum_first).
         let first = summed_density(&s.fluid, b);
         let tol = 10.0 * tolerance(sel) * REST_DENSITY;
         for pass_number in 0..3 {
@@ -463,7 +466,7 @@ fn split_density_jumps_are_blended_out() {
             if pass_number == 0 {
                 let jump = (0..rho.len())
                     .filter(|&k| blend[k] > 0.0)
-                    .map(|k| (first[k] - summed_before[origin[k]]).abs())
+                    .map(|k| (first[k] - reference[k]).abs())
                     .fold(0.0, f64::max);
                 assert!(jump > 5.0, "{sel}: largest jump {jump}");
             }

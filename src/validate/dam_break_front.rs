@@ -26,6 +26,15 @@ pub const CASE: Case = Case {
     run,
 };
 
+/// The same column with spatial adaptivity (alpha = 16, SDF walls, a graded start;
+/// docs/adaptivity.md): the resolution is that of its finest particles, and the particle
+/// count reported is the largest the run held.
+pub const ADAPTIVE_CASE: Case = Case {
+    name: "dam_break_martin_moyce_adaptive",
+    scene: "dam_break_martin_moyce_adaptive.json",
+    ..CASE
+};
+
 const MIN_NEIGHBOURS: u32 = 3;
 /// Table 2 is compared up to T = 3 (later the front thins to a few particles).
 const FRONT_T_MAX: f64 = 3.0;
@@ -104,7 +113,9 @@ pub(crate) fn run_stepping(
     let mut front = Vec::new();
     let mut height = Vec::new();
     let mut next = 0.0;
+    let mut particles = sim.particles();
     loop {
+        particles = particles.max(sim.particles());
         let last = sim.time() >= needed;
         if last || sim.time() >= next - 1e-12 {
             let snap = Snapshot::positions(sim).map_err(|e| input.sim_error(e))?;
@@ -130,7 +141,6 @@ pub(crate) fn run_stepping(
         step(sim).map_err(|e| input.sim_error(e))?;
     }
     let front_plot: Vec<(f64, f64)> = front.iter().copied().filter(|p| p.0 <= FRONT_T_MAX + 0.5).collect();
-    let particles = sim.particles();
     Ok(CaseRun {
         measures: vec![
             Measure {

@@ -177,6 +177,7 @@ pub const CASES: &[&Case] = &[
     &hydrostatic::CASE_2D,
     &hydrostatic::CASE_3D,
     &dam_break_front::CASE,
+    &dam_break_front::ADAPTIVE_CASE,
     &wall_pressure::CASE,
     &taylor_green::CASE,
     &channel_startup::POISEUILLE,

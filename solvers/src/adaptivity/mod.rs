@@ -23,7 +23,7 @@ use adasph_runtime::{
     Backend, BufferId, ElemType, HostData, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError,
     SphKernelKind,
 };
-use blending::{apply_blend_density, blend_decay, blend_split_neighbours, blend_viscosity, blending_count};
+use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count, start_split_blend};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
 use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
 use draining::{drain_momentum, drain_velocity_change};
@@ -82,7 +82,7 @@ pub const KERNELS: &[&KernelMeta] = &[
     &place_children,
     &split_count,
     &apply_blend_density,
-    &blend_split_neighbours,
+    &start_split_blend,
     &blend_viscosity,
     &blend_decay,
     &blending_count,
@@ -320,7 +320,7 @@ impl Adaptivity {
             return Ok(());
         }
         if stats.splits > 0 {
-            KernelLaunch::new(&blend_split_neighbours, fluid)
+            KernelLaunch::new(&start_split_blend, fluid)
                 .neighbors(None, nb)
                 .run(backend)?;
         }

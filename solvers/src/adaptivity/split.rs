@@ -59,12 +59,11 @@ pub fn successor_sources(
 /// parent's `successors` >= 2) moves to x_p + h_p o_c and takes the mass fraction f_c (the
 /// last child the remainder, so the children's masses sum to the parent's), takes the
 /// support of its mass (commit.rs `support_of_mass`), and starts blending from the parent's
-/// density (blending.rs).
+/// density summed before the split (blending.rs `start_split_blend`, gathered with the rest).
 #[kernel]
 pub fn place_children(
     child: Array<u32>,
     successors: Field<u32>,
-    rho: Field<Real>,
     pattern_offsets: Array<Vec>,
     pattern_fractions: Array<Real>,
     support_ref: Param<Real>,
@@ -73,7 +72,6 @@ pub fn place_children(
     x: InOut<Vec>,
     m: InOut<Real>,
     blend: InOut<Real>,
-    blend_density: InOut<Real>,
     h: InOut<Real>,
 ) {
     let n = successors[i];
@@ -93,7 +91,6 @@ pub fn place_children(
         }
         m[i] = mass;
         blend[i] = 1.0;
-        blend_density[i] = rho[i];
         h[i] = support_of_mass(mass, support_ref, mass_ref, floor);
     }
 }

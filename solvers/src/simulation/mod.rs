@@ -614,7 +614,12 @@ impl Simulation {
             self.fluid.fill(b, "v", adasph_runtime::ParamValue::Vec([0.0; 3]))?;
         }
         let adapt = match &mut self.adaptivity {
-            Some(a) if !self.settling => a.adapt(b, &mut self.fluid, nb)?,
+            Some(a) if !self.settling => {
+                // The wall terms at the advanced positions: a split's blend starts from the
+                // density summed there (adaptivity/blending.rs `start_split_blend`).
+                self.boundary.update(b, &self.fluid)?;
+                a.adapt(b, &mut self.fluid, nb)?
+            }
             _ => AdaptStats {
                 min_mass: self.particle_mass,
                 max_mass: self.particle_mass,
