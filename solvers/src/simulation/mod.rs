@@ -547,7 +547,16 @@ impl Simulation {
             .as_real()
             .unwrap_or(f64::NAN);
         let t = &self.scene.time;
-        let spacing = h_min / self.scene.support_factor;
+        // The CFL spacing is at least the finest one: adaptivity makes particles lighter than
+        // the finest only in passing (a draining particle, the light child of an uneven
+        // split pattern), and they move with finest neighbours. Their supports, down to
+        // 0.71 h_f, cost the Martin & Moyce column at a/dx = 40 34 % more steps (5,455
+        // instead of 4,062). Uniform scenes keep h_min, bit for bit.
+        let cfl_support = match self.adaptivity {
+            Some(_) => h_min.max(self.scene.support_radius()),
+            None => h_min,
+        };
+        let spacing = cfl_support / self.scene.support_factor;
         // CFL condition as SPlisHSPlasH states it: dt = cfl 0.4 (2 r) / v_max.
         let mut dt = t.cfl * 0.4 * spacing / v_max.max(1e-9);
         dt = dt.min(self.solver.max_dt(h_min));
