@@ -275,17 +275,22 @@ fn sharing_moves_the_excess_to_smaller_neighbours() {
     }
 }
 
+/// A 6 x 5 lattice whose left column wants a quarter of its mass: lambda = 4, four children
+/// each.
+fn left_column_splits(sel: BackendSelector) -> Option<Setup> {
+    let sizing = RegionSizing {
+        split_x: SPACING,
+        left_ratio: 0.25,
+        right_ratio: 1.0,
+    };
+    setup(sel, 6, 5, Box::new(sizing))
+}
+
 #[test]
 fn splitting_places_children_by_the_pattern() {
     let table = pattern_table(PatternKind::Regular, 2, SphKernelKind::WendlandC4, 2.0).unwrap();
     for sel in BackendSelector::ALL {
-        // Left column wants a quarter of its mass: lambda = 4, four children each.
-        let sizing = RegionSizing {
-            split_x: SPACING,
-            left_ratio: 0.25,
-            right_ratio: 1.0,
-        };
-        let Some(mut s) = setup(sel, 6, 5, Box::new(sizing)) else {
+        let Some(mut s) = left_column_splits(sel) else {
             continue;
         };
         let (m0, p0) = totals(&s.fluid, s.backend.as_mut());
@@ -386,12 +391,7 @@ fn summed_density(set: &ParticleSet, b: &mut dyn Backend) -> Vec<f64> {
 #[test]
 fn split_density_jumps_are_blended_out() {
     for sel in BackendSelector::ALL {
-        let sizing = RegionSizing {
-            split_x: SPACING,
-            left_ratio: 0.25,
-            right_ratio: 1.0,
-        };
-        let Some(mut s) = setup(sel, 6, 5, Box::new(sizing)) else {
+        let Some(mut s) = left_column_splits(sel) else {
             continue;
         };
         // The step's densities, distinct per particle: the blend must not start from them but
@@ -441,7 +441,12 @@ fn split_density_jumps_are_blended_out() {
         let tol = 10.0 * tolerance(sel) * REST_DENSITY;
         for pass_number in 0..3 {
             let b = s.backend.as_mut();
-            let sum = summed_density(&s.fluid, b);
+            // The summation as if the particles had moved since: a change the blend must pass
+            // on in full (blending the density instead, beta rho_pre + (1 - beta) rho_sum,
+            // would pass on 1 - beta of it).
+            let sum: Vec<f64> = (0..first.len())
+                .map(|k| first[k] + pass_number as f64 * (1.0 + (k % 3) as f64))
+                .collect();
             s.fluid.upload(b, "rho", &HostData::Real(sum.clone())).unwrap();
             s.adaptivity.blend_density(b, &s.fluid).unwrap();
             let (rho, blend) = (real(&s.fluid, b, "rho"), real(&s.fluid, b, "blend"));
