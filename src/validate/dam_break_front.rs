@@ -113,7 +113,7 @@ pub(crate) fn run_stepping(
     let mut front = Vec::new();
     let mut height = Vec::new();
     let mut next = 0.0;
-    let mut particles = sim.particles();
+    let mut particles = 0;
     loop {
         particles = particles.max(sim.particles());
         let last = sim.time() >= needed;

@@ -193,14 +193,14 @@ impl Adaptivity {
     }
 
     /// After the pressure solve: draining particles take their neighbours' velocity
-    /// (draining.rs).
+    /// (draining.rs); `support_mass_density` is the pressure solvers' (`own_pressure_weight`).
     pub fn carry_draining(
         &self,
         backend: &mut dyn Backend,
         fluid: &ParticleSet,
         neighbors: NeighborBuffers,
+        support_mass_density: f64,
     ) -> Result<(), RuntimeError> {
-        let support_mass_density = self.mass_ref / self.support_ref.powi(backend.dim() as i32);
         KernelLaunch::new(&drain_velocity_change, fluid)
             .neighbors(None, neighbors)
             .real("support_mass_density", support_mass_density)

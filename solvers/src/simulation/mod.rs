@@ -607,7 +607,7 @@ impl Simulation {
         let pressure = self.solver.pressure_step(&mut ctx)?;
         let b = self.backend.as_mut();
         if let Some(a) = &self.adaptivity {
-            a.carry_draining(b, &self.fluid, nb)?;
+            a.carry_draining(b, &self.fluid, nb, self.support_mass_density)?;
         }
         KernelLaunch::new(&advance_position, &self.fluid)
             .real("dt", dt)
