@@ -222,7 +222,7 @@ fn dfsph_column_with_particle_walls_is_hydrostatic() {
 }
 
 #[test]
-#[ignore = "known defect: WCSPH with SDF walls still sloshes at 0.9 s (rms speed 16 cm/s, probe L2 7.3 %)"]
+#[ignore = "known defect: WCSPH with SDF walls still sloshes at 0.9 s (rms speed 12 cm/s, probe L2 3.3 %)"]
 fn wcsph_column_with_sdf_walls_is_hydrostatic() {
     check(
         "WCSPH 2-D, SDF walls",
@@ -282,7 +282,6 @@ const COLUMN_3D: &[&str] = &[
 // 7 cm/s at 0.5 s, so their gradient is looser than in 2-D.
 
 #[test]
-#[ignore = "known defect: 3-D SDF walls, probe L2 3.6 %, gradient 1.068 rho0 g, rms speed 19 cm/s at 0.5 s"]
 fn dfsph_column_3d_with_sdf_walls_is_hydrostatic() {
     check(
         "DFSPH 3-D, SDF walls",
@@ -316,7 +315,7 @@ fn iisph_column_3d_with_particle_walls_is_hydrostatic() {
 }
 
 #[test]
-#[ignore = "known defect: 3-D SDF walls, probe L2 1.7 % but rms speed 15 cm/s at 0.5 s"]
+#[ignore = "known defect: IISPH with 3-D SDF walls, probe L2 4.9 %, rms speed 11 cm/s at 0.5 s"]
 fn iisph_column_3d_with_sdf_walls_is_hydrostatic() {
     check(
         "IISPH 3-D, SDF walls",
@@ -340,7 +339,7 @@ fn wcsph_column_3d_with_particle_walls_is_hydrostatic() {
 }
 
 #[test]
-#[ignore = "known defect: WCSPH with 3-D SDF walls sloshes (0.46 J at 0.5 s, probe L2 70 %)"]
+#[ignore = "known defect: WCSPH with 3-D SDF walls sloshes (1.5 J at 0.5 s, probe L2 280 %)"]
 fn wcsph_column_3d_with_sdf_walls_is_hydrostatic() {
     check(
         "WCSPH 3-D, SDF walls",

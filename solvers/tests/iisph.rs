@@ -70,8 +70,9 @@ fn column(overrides: &[&str], end: f64) -> Column {
     let h = scene.support_radius();
     let (x0, width) = (scene.fluid[0].min[0], scene.fluid[0].max[0] - scene.fluid[0].min[0]);
     let particles = scene.fluid_positions().len() / 2;
-    // The column height from the volume: every particle carries dx^2 of it.
-    let height = particles as f64 * dx * dx / width;
+    // The column height from the volume: every particle carries dx^2 of it. The block starts
+    // half a spacing off each side wall; settled, the fluid spans the tank, width + dx.
+    let height = particles as f64 * dx * dx / (width + dx);
     let mut sim = Simulation::new(scene, BackendSelector::CpuF64).unwrap();
     let run = run(&mut sim, end);
     let x = sim.download("x").unwrap().as_real().unwrap().to_vec();

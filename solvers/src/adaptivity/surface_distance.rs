@@ -56,9 +56,9 @@ pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_facto
 /// particles' sizes). Next to a wall the centroid moves off the wall while the wall completes
 /// the density. Two kinds of particles are never surface particles: one below `merge_below`
 /// of its last target mass is draining into its neighbours (merge.rs), and its density falls
-/// with its mass; one closer to a wall than half its support may miss a second wall's share
-/// of its density (the semi-analytic walls take the nearest wall only: a coarse particle in a
-/// corner of the Martin & Moyce tank sums 0.93 rho0).
+/// with its mass; one closer to a wall than half its support is taken as walled (before the
+/// SDF walls counted a corner's second wall, a coarse particle in a corner of the Martin &
+/// Moyce tank summed 0.93 rho0; the test is kept, docs/adaptivity.md).
 #[kernel]
 pub fn surface_distance_step(
     x: Field<Vec>,

@@ -355,7 +355,11 @@ impl Simulation {
         let margin = 4.0 * h;
         let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
         let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
-        let settle = graded_start && scene.fluid.iter().all(|b| b.velocity == [0.0; 3]);
+        // A graded start, and any start against SDF walls, is relaxed at rest first: the SDF
+        // wall integral lambda(d) is the continuous one while the fluid's own sum is a lattice
+        // sum, so a block tiling a box from its walls starts 2 to 6 % compressed along them.
+        let sdf_walls = scene.boundary.method == adasph_runtime::scene::BoundaryMethod::Sdf;
+        let settle = (graded_start || sdf_walls) && scene.fluid.iter().all(|b| b.velocity == [0.0; 3]);
         let support_mass_density =
             lattice_mass(scene.kernel, dim, scene.particle_spacing, h, rho0) / h.powi(dim as i32);
         let mut sim = Simulation {
