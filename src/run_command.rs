@@ -40,19 +40,27 @@ fn write_frame(sim: &mut Simulation, series: &mut VtkSeries) -> Result<(), Strin
     let m = vec_field(sim, "m")?;
     let h = vec_field(sim, "h")?;
     let p = sim.pressure().map_err(|e| e.to_string())?;
+    let mut arrays = vec![
+        ("velocity", VtkArray::Vectors(&v)),
+        ("density", VtkArray::Scalars(&rho)),
+        ("pressure", VtkArray::Scalars(&p)),
+        ("mass", VtkArray::Scalars(&m)),
+        ("support", VtkArray::Scalars(&h)),
+    ];
+    // Adaptive scenes also show what drives the adaptation (the fields their modules have).
+    let adaptive_fields: Vec<(&str, Vec<f64>)> = if sim.scene().adaptivity.is_some() {
+        ["surface_distance", "target_mass", "blend"]
+            .into_iter()
+            .filter_map(|name| vec_field(sim, name).ok().map(|values| (name, values)))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    for (name, values) in &adaptive_fields {
+        arrays.push((name, VtkArray::Scalars(values)));
+    }
     series
-        .write_frame(
-            sim.time(),
-            dim,
-            &x,
-            &[
-                ("velocity", VtkArray::Vectors(&v)),
-                ("density", VtkArray::Scalars(&rho)),
-                ("pressure", VtkArray::Scalars(&p)),
-                ("mass", VtkArray::Scalars(&m)),
-                ("support", VtkArray::Scalars(&h)),
-            ],
-        )
+        .write_frame(sim.time(), dim, &x, &arrays)
         .map_err(|e| e.to_string())?;
     Ok(())
 }

@@ -532,6 +532,69 @@ fn surface_distance_is_the_distance_to_the_free_faces() {
     }
 }
 
+/// Inside a block of mixed masses that the pressure solve left under-dense, the density and
+/// centroid tests alone take particles for surface particles (a 3-D double dam break split
+/// 664 particles in one pass for it); their neighbourhood has no free side, so they are not.
+#[test]
+fn an_under_dense_interior_of_mixed_masses_is_not_a_surface() {
+    for sel in BackendSelector::ALL {
+        let (nx, ny) = (30, 30);
+        let h = 2.0 * SPACING;
+        let sizing = SurfaceDistanceSizing {
+            finest_mass: lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY),
+            finest_spacing: SPACING,
+            finest_support: h,
+            coarsening_distance: 1e9,
+            grading: 0.25,
+            spacing_ratio_max: 1.0,
+            distance_max: 0.2,
+            centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(SphKernelKind::WendlandC4, 2, 2.0),
+        };
+        let Some(mut s) = setup(sel, nx, ny, Box::new(sizing)) else {
+            continue;
+        };
+        let b = s.backend.as_mut();
+        // Every fourth column of the lattice four times heavier: the centroid of a particle
+        // beside one lies towards it.
+        let mut m = real(&s.fluid, b, "m");
+        for (k, mk) in m.iter_mut().enumerate() {
+            if (k % nx) % 4 == 1 {
+                *mk *= 4.0;
+            }
+        }
+        s.fluid.upload(b, "m", &HostData::Real(m)).unwrap();
+        // Under-dense everywhere, as DFSPH's non-negative pressures can leave a region.
+        s.fluid.fill(b, "rho", ParamValue::Real(0.85 * REST_DENSITY)).unwrap();
+        let nb = s.search.update(b, &mut s.fluid).unwrap();
+        s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap();
+        let x = real(&s.fluid, s.backend.as_mut(), "x");
+        let d = real(&s.fluid, s.backend.as_mut(), "surface_distance");
+        let side = nx as f64 * SPACING;
+        let (mut interior, mut faces) = (0, 0);
+        for k in 0..d.len() {
+            let (px, py) = (x[2 * k], x[2 * k + 1]);
+            let face = px.min(py).min(side - px).min(side - py);
+            if face > 4.0 * SPACING {
+                interior += 1;
+                assert!(
+                    d[k] > 2.0 * SPACING,
+                    "{sel}: interior particle at ({px}, {py}) has distance {}",
+                    d[k]
+                );
+            } else if face < SPACING && d[k] == 0.0 {
+                faces += 1;
+            }
+        }
+        assert!(interior > 400, "{sel}: {interior} interior particles");
+        // Most of the outer layer still is the surface (80 of its 116 particles; beside a
+        // heavy column the centroid, and so the free cone, tilts onto a neighbour in the row).
+        assert!(
+            faces >= 2 * (nx - 4),
+            "{sel}: {faces} surface particles in the outer layer"
+        );
+    }
+}
+
 #[test]
 fn particle_sets_grow_shrink_and_regather_within_their_capacity() {
     for sel in BackendSelector::ALL {

@@ -3,7 +3,7 @@
 //! that writes the `target_mass` field before classification.
 
 use super::surface_distance::{
-    CENTROID_FRACTION, SURFACE_DENSITY_FRACTION, flat_surface_centroid_offset, surface_distance_commit,
+    CENTROID_FRACTION, FREE_CONE_COS, SURFACE_DENSITY_FRACTION, flat_surface_centroid_offset, surface_distance_commit,
     surface_distance_step,
 };
 use crate::simulation::lattice_mass;
@@ -128,6 +128,7 @@ impl SizingFunction for SurfaceDistanceSizing {
                 .real("centroid_offset", self.centroid_offset)
                 .real("distance_max", self.distance_max)
                 .real("growth", growth)
+                .real("free_cone_cos", FREE_CONE_COS)
                 .run(backend)?;
             KernelLaunch::new(&surface_distance_commit, ctx.fluid).run(backend)?;
         }

@@ -20,6 +20,15 @@ pub const SURFACE_DENSITY_FRACTION: f64 = 0.95;
 /// size has none).
 pub const CENTROID_FRACTION: f64 = 0.5;
 
+/// A surface particle's free side is the cone of this half-angle cosine (37 degrees) around
+/// the direction away from its neighbours' centroid: no neighbour may lie in it. In a 3-D
+/// double dam break at alpha = 1000 (t = 0.04 s), 65 particles deep inside the columns passed
+/// the density and centroid tests (densities of 0.82 to 0.94 rho0 among particles of mixed
+/// sizes, which DFSPH's non-negative pressures leave under-dense) and pulled the surface
+/// distance of the whole bulk down, so that one pass split 664 particles; the cone rejects
+/// all of them and keeps 97 % of the other surface particles.
+pub const FREE_CONE_COS: f64 = 0.8;
+
 /// |sum_j W_ij x_ji| / sum_j W_ij / h for the top layer of a half-space lattice of spacing dx
 /// with h = `support_factor` dx (the centroid offset of a flat free surface).
 pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_factor: f64) -> f64 {
@@ -54,7 +63,8 @@ pub fn flat_surface_centroid_offset(kind: SphKernelKind, dim: u32, support_facto
 /// misleads inside the fluid, where particle sizes change or a particle drains: such errors come with neighbourhoods that are full all
 /// around, whose centroid stays put (an integral of W x over a full disc is zero, whatever the
 /// particles' sizes). Next to a wall the centroid moves off the wall while the wall completes
-/// the density. Two kinds of particles are never surface particles: one below `merge_below`
+/// the density. A particle that passes both tests must also have a free side
+/// (`FREE_CONE_COS`). Two kinds of particles are never surface particles: one below `merge_below`
 /// of its last target mass is draining into its neighbours (merge.rs), and its density falls
 /// with its mass; one closer to a wall than half its support is taken as walled (before the
 /// SDF walls counted a corner's second wall, a coarse particle in a corner of the Martin &
@@ -73,6 +83,7 @@ pub fn surface_distance_step(
     surface_fraction: Param<Real>,
     distance_max: Param<Real>,
     growth: Param<Real>,
+    free_cone_cos: Param<Real>,
     period: Param<Vec>,
     surface_distance_next: Out<Real>,
 ) {
@@ -90,11 +101,23 @@ pub fn surface_distance_step(
     }
     d = min(d, surface_distance[i] + growth * h[i]);
     let one_sided = length(moment) > centroid_offset * h[i] * weights;
-    if rho[i] < surface_fraction * rest_density
+    let mut surface = rho[i] < surface_fraction * rest_density
         && one_sided
         && m[i] >= merge_below * target_mass[i]
-        && sdf(x[i]) > 0.5 * h[i]
-    {
+        && sdf(x[i]) > 0.5 * h[i];
+    if surface {
+        // The free side must be free: no neighbour within the pair's support inside the cone
+        // around the direction away from the neighbours' centroid.
+        let free = -normalize(moment);
+        for j in neighbors() {
+            let r = min_image(x[j] - x[i], period);
+            let distance = length(r);
+            if j != i && distance < 0.5 * (h[i] + h[j]) && dot(r, free) > free_cone_cos * distance {
+                surface = false;
+            }
+        }
+    }
+    if surface {
         d = 0.0;
     }
     surface_distance_next[i] = clamp(d, 0.0, distance_max);
