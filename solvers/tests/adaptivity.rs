@@ -485,22 +485,27 @@ fn split_density_jumps_are_blended_out() {
 /// `adaptivity.blend_steps` (its default).
 const BLEND_STEPS: u32 = 30;
 
+/// The surface-distance sizing of the lattice tests, with one particle size everywhere (the
+/// distance alone is checked).
+fn uniform_surface_sizing() -> SurfaceDistanceSizing {
+    let h = 2.0 * SPACING;
+    SurfaceDistanceSizing {
+        finest_mass: lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY),
+        finest_spacing: SPACING,
+        finest_support: h,
+        coarsening_distance: 1e9,
+        grading: 0.25,
+        spacing_ratio_max: 1.0,
+        distance_max: 0.2,
+        centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(SphKernelKind::WendlandC4, 2, 2.0),
+    }
+}
+
 #[test]
 fn surface_distance_is_the_distance_to_the_free_faces() {
     for sel in BackendSelector::ALL {
         let (nx, ny) = (30, 30);
-        let h = 2.0 * SPACING;
-        let sizing = SurfaceDistanceSizing {
-            finest_mass: lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY),
-            finest_spacing: SPACING,
-            finest_support: h,
-            coarsening_distance: 1e9,
-            grading: 0.25,
-            spacing_ratio_max: 1.0,
-            distance_max: 0.2,
-            centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(SphKernelKind::WendlandC4, 2, 2.0),
-        };
-        let Some(mut s) = setup(sel, nx, ny, Box::new(sizing)) else {
+        let Some(mut s) = setup(sel, nx, ny, Box::new(uniform_surface_sizing())) else {
             continue;
         };
         // The summed density of a block in free space: below the rest density at its faces.
@@ -539,18 +544,7 @@ fn surface_distance_is_the_distance_to_the_free_faces() {
 fn an_under_dense_interior_of_mixed_masses_is_not_a_surface() {
     for sel in BackendSelector::ALL {
         let (nx, ny) = (30, 30);
-        let h = 2.0 * SPACING;
-        let sizing = SurfaceDistanceSizing {
-            finest_mass: lattice_mass(SphKernelKind::WendlandC4, 2, SPACING, h, REST_DENSITY),
-            finest_spacing: SPACING,
-            finest_support: h,
-            coarsening_distance: 1e9,
-            grading: 0.25,
-            spacing_ratio_max: 1.0,
-            distance_max: 0.2,
-            centroid_offset: CENTROID_FRACTION * flat_surface_centroid_offset(SphKernelKind::WendlandC4, 2, 2.0),
-        };
-        let Some(mut s) = setup(sel, nx, ny, Box::new(sizing)) else {
+        let Some(mut s) = setup(sel, nx, ny, Box::new(uniform_surface_sizing())) else {
             continue;
         };
         let b = s.backend.as_mut();
