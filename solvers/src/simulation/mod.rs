@@ -154,8 +154,10 @@ pub fn lattice_mass(kind: adasph_runtime::SphKernelKind, dim: u32, dx: f64, h: f
     rho0 / sum
 }
 
-/// Steps that settle a graded start (`Simulation::settle`).
-const SETTLE_STEPS: u32 = 20;
+/// Steps that settle a graded start or one against SDF walls (`Simulation::settle`). Since
+/// the SDF walls count a corner's other walls, 20 left the adaptive Martin & Moyce start at
+/// a/dx = 40 at 1.14 rho0 on its coarse/fine interface (first step: 11.6 %); 60 leave 0.19 %.
+const SETTLE_STEPS: u32 = 60;
 
 pub struct Simulation {
     scene: Scene,
