@@ -306,47 +306,33 @@ pub struct SdfBoundary {
 impl SdfBoundary {
     pub fn new(backend: &mut dyn Backend, kind: SphKernelKind, dim: u32, rho0: f64) -> Result<Self, RuntimeError> {
         let (lambda, area) = boundary_tables(kind, dim);
-        let lambda_id = backend.alloc(ElemType::Real, TABLE_SIZE)?;
-        let area_id = backend.alloc(ElemType::Real, TABLE_SIZE)?;
-        backend.upload(lambda_id, &HostData::Real(lambda))?;
-        backend.upload(area_id, &HostData::Real(area))?;
         let stencil = correction_stencil(kind, dim);
-        let stencil_cells = stencil.weights.len();
-        let centres = backend.alloc(ElemType::Vec, stencil_cells)?;
-        backend.upload(centres, &HostData::Vec(stencil.centres))?;
-        let weights = backend.alloc(ElemType::Real, stencil_cells)?;
-        backend.upload(weights, &HostData::Real(stencil.weights))?;
-        let gradients = backend.alloc(ElemType::Vec, stencil_cells)?;
-        backend.upload(gradients, &HostData::Vec(stencil.gradients))?;
-        let subs = 1usize << dim;
-        let sub_offsets = backend.alloc(ElemType::Vec, subs)?;
-        backend.upload(sub_offsets, &HostData::Vec(stencil.sub_offsets))?;
-        let sub_weights = backend.alloc(ElemType::Real, stencil_cells * subs)?;
-        backend.upload(sub_weights, &HostData::Real(stencil.sub_weights))?;
-        let sub_gradients = backend.alloc(ElemType::Vec, stencil_cells * subs)?;
-        backend.upload(sub_gradients, &HostData::Vec(stencil.sub_gradients))?;
+        let stencil_cells = stencil.weights.len() as u32;
         let probes = departure_probes(dim);
-        let probe_count = probes.len() / dim as usize;
-        let probes_id = backend.alloc(ElemType::Vec, probe_count)?;
-        backend.upload(probes_id, &HostData::Vec(probes))?;
+        let probe_count = (probes.len() / dim as usize) as u32;
+        let spacing = stencil.spacing;
+        let mut table = |data: HostData| -> Result<adasph_runtime::BufferId, RuntimeError> {
+            let id = backend.alloc(data.elem_type(), data.len(dim))?;
+            backend.upload(id, &data)?;
+            Ok(id)
+        };
         Ok(SdfBoundary {
-            lambda: lambda_id,
-            area: area_id,
-            stencil: centres,
-            stencil_weight: weights,
-            stencil_gradient: gradients,
-            sub_offsets,
-            sub_weight: sub_weights,
-            sub_gradient: sub_gradients,
-            stencil_cells: stencil_cells as u32,
-            stencil_spacing: stencil.spacing,
-            probes: probes_id,
-            probe_count: probe_count as u32,
+            lambda: table(HostData::Real(lambda))?,
+            area: table(HostData::Real(area))?,
+            stencil: table(HostData::Vec(stencil.centres))?,
+            stencil_weight: table(HostData::Real(stencil.weights))?,
+            stencil_gradient: table(HostData::Vec(stencil.gradients))?,
+            sub_offsets: table(HostData::Vec(stencil.sub_offsets))?,
+            sub_weight: table(HostData::Real(stencil.sub_weights))?,
+            sub_gradient: table(HostData::Vec(stencil.sub_gradients))?,
+            stencil_cells,
+            stencil_spacing: spacing,
+            probes: table(HostData::Vec(probes))?,
+            probe_count,
             rho0,
         })
     }
 }
-
 impl BoundaryModel for SdfBoundary {
     fn name(&self) -> &'static str {
         "sdf"
