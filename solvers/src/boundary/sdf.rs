@@ -9,7 +9,7 @@
 use super::BoundaryModel;
 use adasph_runtime::sph_kernel::{grad_w_of, w_of};
 use adasph_runtime::{
-    Backend, ElemType, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SVec, SphKernelKind, kernel,
+    Backend, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SVec, SphKernelKind, kernel,
 };
 
 /// Table entries over q = d / h in [-1, 1].
