@@ -17,6 +17,10 @@ fn out_ident(p: &Param) -> syn::Ident {
 fn col_ident(p: &Param) -> syn::Ident {
     format_ident!("__col_{}", p.name)
 }
+/// The list position of neighbour loop variable `var` (a `usize`).
+fn pair_ident(var: LocalId) -> syn::Ident {
+    format_ident!("__pair{}", var)
+}
 
 impl RustEmitter<'_> {
     pub fn ty(&self, t: Ty) -> Option<TokenStream> {
@@ -72,6 +76,11 @@ impl RustEmitter<'_> {
                         let i = self.expr(idx);
                         quote_spanned!(*span=> #name.store(#i, #v);)
                     }
+                    Place::Pair(k, var) => {
+                        let col = col_ident(&self.params[*k]);
+                        let pair = pair_ident(*var);
+                        quote_spanned!(*span=> #col.write_pair(#pair, #v);)
+                    }
                     Place::Local(_) | Place::Field(_) => {
                         let (target, ty) = match place {
                             Place::Local(id) => {
@@ -82,7 +91,7 @@ impl RustEmitter<'_> {
                                 let n = out_ident(&self.params[*k]);
                                 (quote!(#n), self.params[*k].ty)
                             }
-                            Place::Scatter(..) => unreachable!("handled above"),
+                            Place::Scatter(..) | Place::Pair(..) => unreachable!("handled above"),
                         };
                         match op {
                             None => quote_spanned!(*span=> #target = #v;),
@@ -106,10 +115,12 @@ impl RustEmitter<'_> {
                 }
             }
             Stmt::ForNeighbors { var, set_index, body } => {
+                // The pair index runs along the list: `Pair`/`PairOut` columns are parallel to it.
                 let name = self.local(*var);
+                let pair = pair_ident(*var);
                 let nb = format_ident!("__nb{}", set_index);
                 let b = self.stmts(body);
-                quote!(for #name in #nb.of(i) { #b })
+                quote!(for (#pair, #name) in #nb.pairs(i) { #b })
             }
             Stmt::ForRange { var, start, end, body } => {
                 let name = self.local(*var);
@@ -217,6 +228,11 @@ impl RustEmitter<'_> {
                         quote_spanned!(span=> #n[(#i) as usize])
                     }
                 }
+            }
+            ExprKind::PairRead(k, var) => {
+                let n = &self.params[*k].name;
+                let pair = pair_ident(*var);
+                quote_spanned!(span=> #n[#pair])
             }
             ExprKind::Unary(op, inner) => {
                 let s = self.expr(inner);
@@ -371,14 +387,14 @@ pub fn kernel_cpu(
     for (idx, p) in k.params.iter().enumerate() {
         let name = &p.name;
         let getter = match (p.kind, p.ty) {
-            (Kind::Field | Kind::Array, Ty::Real) => quote!(real),
-            (Kind::Field | Kind::Array, Ty::Vec) => quote!(vec),
-            (Kind::Field | Kind::Array, Ty::U32) => quote!(u32s),
-            (Kind::Field | Kind::Array, _) => quote!(i32s),
-            (Kind::Out | Kind::InOut, Ty::Real) => quote!(real_out),
-            (Kind::Out | Kind::InOut, Ty::Vec) => quote!(vec_out),
-            (Kind::Out | Kind::InOut, Ty::U32) => quote!(u32_out),
-            (Kind::Out | Kind::InOut, _) => quote!(i32_out),
+            (Kind::Field | Kind::Array | Kind::Pair, Ty::Real) => quote!(real),
+            (Kind::Field | Kind::Array | Kind::Pair, Ty::Vec) => quote!(vec),
+            (Kind::Field | Kind::Array | Kind::Pair, Ty::U32) => quote!(u32s),
+            (Kind::Field | Kind::Array | Kind::Pair, _) => quote!(i32s),
+            (Kind::Out | Kind::InOut | Kind::PairOut, Ty::Real) => quote!(real_out),
+            (Kind::Out | Kind::InOut | Kind::PairOut, Ty::Vec) => quote!(vec_out),
+            (Kind::Out | Kind::InOut | Kind::PairOut, Ty::U32) => quote!(u32_out),
+            (Kind::Out | Kind::InOut | Kind::PairOut, _) => quote!(i32_out),
             (Kind::Scatter, Ty::U32) => quote!(u32_scatter),
             (Kind::Scatter, _) => quote!(i32_scatter),
             (Kind::Param, Ty::Real) => quote!(param_real),
@@ -400,6 +416,10 @@ pub fn kernel_cpu(
                 let t = em.ty(p.ty);
                 out_init.push(quote!(let mut #out: #t = #init;));
                 out_vals.push(quote!(#out));
+            }
+            Kind::PairOut => {
+                let col = col_ident(p);
+                bind.push(quote!(let #col = __ctx.#getter(#idx);));
             }
             _ => bind.push(quote!(let #name = __ctx.#getter(#idx);)),
         }

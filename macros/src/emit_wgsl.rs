@@ -120,6 +120,8 @@ impl<'a> WgslEmitter<'a> {
                     Place::Local(id) => self.local_name(*id),
                     Place::Field(k) => format!("o_{}", self.params[*k].name),
                     Place::Scatter(k, idx) => format!("f_{}[{}]", self.params[*k].name, self.expr(idx)),
+                    // The loop counter `nb_{var}` is the pair's list position.
+                    Place::Pair(k, var) => format!("f_{}[nb_{var}]", self.params[*k].name),
                 };
                 let v = self.expr(value);
                 let op = op.map(|o| o.symbol()).unwrap_or("");
@@ -201,6 +203,7 @@ impl<'a> WgslEmitter<'a> {
                     _ => format!("f_{}[{}]", p.name, self.expr(idx)),
                 }
             }
+            ExprKind::PairRead(k, var) => format!("f_{}[nb_{var}]", self.params[*k].name),
             ExprKind::Unary(op, inner) => {
                 let s = self.expr(inner);
                 match op {

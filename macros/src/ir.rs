@@ -45,6 +45,10 @@ pub enum Kind {
     Param,
     Array,
     Scatter,
+    /// A value per neighbour pair of the kernel's own list, read at a `neighbors()` variable.
+    Pair,
+    /// A value per neighbour pair, written at a `neighbors()` variable.
+    PairOut,
 }
 
 impl Kind {
@@ -56,6 +60,8 @@ impl Kind {
             Kind::Param => "Param",
             Kind::Array => "Array",
             Kind::Scatter => "Scatter",
+            Kind::Pair => "Pair",
+            Kind::PairOut => "PairOut",
         }
     }
 }
@@ -198,6 +204,8 @@ pub enum ExprKind {
     Dim,
     /// A buffer read: param index, index expression.
     Index(usize, Box<Expr>),
+    /// A `Pair` read at the pair of neighbour loop variable `LocalId`.
+    PairRead(usize, LocalId),
     Unary(UnOp, Box<Expr>),
     Binary(BinOp, Box<Expr>, Box<Expr>),
     Call(Callee, Vec<Expr>),
@@ -218,6 +226,8 @@ pub enum Place {
     Field(usize),
     /// A `Scatter` array at a computed index.
     Scatter(usize, Expr),
+    /// A `PairOut` at the pair of neighbour loop variable `LocalId`.
+    Pair(usize, LocalId),
 }
 
 pub enum Stmt {

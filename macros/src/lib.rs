@@ -88,6 +88,8 @@ fn kernel_impl(attr: Tokens, f: &syn::ItemFn) -> syn::Result<Tokens> {
             Kind::Param => quote!(Param),
             Kind::Array => quote!(Array),
             Kind::Scatter => quote!(Scatter),
+            Kind::Pair => quote!(Pair),
+            Kind::PairOut => quote!(PairOut),
         };
         let ty = elem(&rt, p.ty);
         let set = match &p.set {

@@ -327,7 +327,25 @@ impl Body {
                             span,
                         })
                     }
-                    Kind::Field | Kind::Array => err(
+                    Kind::PairOut => {
+                        if op.is_some() {
+                            return err(
+                                span,
+                                format!("`{name}` is a `PairOut`: only plain `=` is allowed (it cannot be read)"),
+                            );
+                        }
+                        let var = self.pair_variable(&name, &ix.index)?;
+                        let pty = p.ty;
+                        self.assign_type(pty, None, &mut value, name_span)?;
+                        self.params[k].written = true;
+                        Ok(Stmt::Assign {
+                            place: Place::Pair(k, var),
+                            op: None,
+                            value,
+                            span,
+                        })
+                    }
+                    Kind::Field | Kind::Array | Kind::Pair => err(
                         name_span,
                         format!(
                             "cannot write `{name}`: it is a read-only `{}`; declare it `Out<{}>` or `InOut<{}>` to write it",
@@ -592,6 +610,26 @@ impl Body {
         Ok(IndexClass::Computed)
     }
 
+    /// The neighbour loop variable of the kernel's own set (`neighbors()`) that indexes the
+    /// pair parameter `name`, or an error spanned at the index.
+    fn pair_variable(&self, name: &str, index: &syn::Expr) -> Result<LocalId> {
+        if let syn::Expr::Path(p) = strip_paren(index)
+            && let Some(ident) = p.path.get_ident()
+            && let Some(id) = self.lookup_local(&ident.to_string())
+            && let Some(set) = self.locals[id].neighbor_of
+            && self.neighbor_sets[set].is_none()
+        {
+            return Ok(id);
+        }
+        err(
+            index.span(),
+            format!(
+                "`{name}` holds one value per neighbour pair: index it with the variable of a `for j in neighbors()` loop, not `{}`",
+                tokens_of(index)
+            ),
+        )
+    }
+
     fn read_index(&mut self, ix: &syn::ExprIndex) -> Result<Expr> {
         let (k, name_span) = self.indexed_param(&ix.expr)?;
         let class = self.index_class(&ix.index)?;
@@ -599,6 +637,25 @@ impl Body {
         let name = p.name.to_string();
         let idx_text = tokens_of(&ix.index);
         match p.kind {
+            Kind::PairOut => {
+                return err(
+                    name_span,
+                    format!("`{name}` is a `PairOut`: it can be written but not read"),
+                );
+            }
+            Kind::Pair => {
+                if !self.in_kernel {
+                    return err(name_span, "fields can only be read in a `#[kernel]`");
+                }
+                let var = self.pair_variable(&name, &ix.index)?;
+                let p = &mut self.params[k];
+                p.read_at_other = true;
+                return Ok(Expr {
+                    kind: ExprKind::PairRead(k, var),
+                    ty: p.ty,
+                    span: ix.span(),
+                });
+            }
             Kind::Out | Kind::InOut if class != IndexClass::I => {
                 return err(
                     ix.index.span(),
@@ -1330,10 +1387,14 @@ fn param_of(arg: &syn::FnArg) -> Result<Param> {
         "Param" => Kind::Param,
         "Array" => Kind::Array,
         "Scatter" => Kind::Scatter,
+        "Pair" => Kind::Pair,
+        "PairOut" => Kind::PairOut,
         other => {
             return err(
                 seg.ident.span(),
-                format!("unsupported parameter kind `{other}`: use Field, Out, InOut, Param, Array or Scatter"),
+                format!(
+                    "unsupported parameter kind `{other}`: use Field, Out, InOut, Param, Array, Scatter, Pair or PairOut"
+                ),
             );
         }
     };

@@ -59,6 +59,16 @@ impl<'a, T> OutCol<'a, T> {
         // SAFETY: in bounds; only the iteration owning `i` reads or writes index `i`.
         unsafe { *self.ptr.add(i as usize) }
     }
+    /// Store `v` at list position `pair` of a `PairOut` column.
+    ///
+    /// Generated code calls it only with the positions of the calling particle's own list
+    /// range, which no other iteration visits.
+    #[inline(always)]
+    pub fn write_pair(&self, pair: usize, v: T) {
+        assert!(pair < self.len);
+        // SAFETY: in bounds; list ranges of distinct particles are disjoint.
+        unsafe { *self.ptr.add(pair) = v }
+    }
     #[inline(always)]
     fn set(&self, i: u32, v: T) {
         assert!((i as usize) < self.len);
@@ -141,6 +151,13 @@ impl<'a> NeighborCsr<'a> {
         let a = self.offsets[i as usize] as usize;
         let b = self.offsets[i as usize + 1] as usize;
         self.list[a..b].iter().copied()
+    }
+    /// (list position, neighbour) of particle `i`'s neighbours.
+    #[inline(always)]
+    pub fn pairs(&self, i: u32) -> impl Iterator<Item = (usize, u32)> + 'a {
+        let a = self.offsets[i as usize] as usize;
+        let b = self.offsets[i as usize + 1] as usize;
+        (a..b).zip(self.list[a..b].iter().copied())
     }
 }
 

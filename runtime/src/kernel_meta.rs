@@ -47,6 +47,12 @@ pub enum ParamKind {
     /// A `u32`/`i32` array written at computed indices; the author guarantees distinct
     /// indices (a repeated index is a race with an unspecified winner, never undefined behaviour).
     Scatter,
+    /// One value per pair of the kernel's own neighbour list (parallel to the list), read
+    /// at a neighbour: a quantity of the pair kept between kernels, e.g. grad W_ij.
+    Pair,
+    /// One value per pair of the kernel's own neighbour list, written at a neighbour; each
+    /// pair slot belongs to the particle whose list holds it, so the writes never race.
+    PairOut,
 }
 
 impl ParamKind {
@@ -56,7 +62,10 @@ impl ParamKind {
     }
     /// Whether the kernel writes the buffer.
     pub fn writes(self) -> bool {
-        matches!(self, ParamKind::Out | ParamKind::InOut | ParamKind::Scatter)
+        matches!(
+            self,
+            ParamKind::Out | ParamKind::InOut | ParamKind::Scatter | ParamKind::PairOut
+        )
     }
 }
 

@@ -27,6 +27,8 @@ fn kind_name(kind: ParamKind) -> &'static str {
         ParamKind::Param => "Param",
         ParamKind::Array => "Array",
         ParamKind::Scatter => "Scatter",
+        ParamKind::Pair => "Pair",
+        ParamKind::PairOut => "PairOut",
     }
 }
 
@@ -111,6 +113,15 @@ pub enum BindError {
         n: usize,
         len: usize,
         source_desc: String,
+    },
+    #[error(
+        "kernel `{kernel}`: pair parameter `{param}` is bound to a buffer of {len} elements, but the neighbour list holds {list_len}"
+    )]
+    PairBufferTooShort {
+        kernel: &'static str,
+        param: &'static str,
+        len: usize,
+        list_len: usize,
     },
     #[error("kernel `{kernel}`: the {part} buffer {buffer:?} of the neighbour list of {} must be a u32 buffer{}", set_label(set), if *min_len > 0 { format!(" of at least {min_len} elements") } else { String::new() })]
     BadNeighbors {
@@ -246,6 +257,24 @@ impl<'s> KernelLaunch<'s> {
             self.check_neighbor_part(backend, &key, "list", lists.list, 0)?;
             neighbors.push(lists);
         }
+        // A pair column runs parallel to the kernel's own neighbour list.
+        if let Some(s) = k.neighbor_sets.iter().position(Option::is_none) {
+            let list_len = backend.buffer_len(neighbors[s].list)?;
+            for (p, a) in k.params.iter().zip(&args) {
+                if let (ParamKind::Pair | ParamKind::PairOut, LaunchArg::Buffer(id)) = (p.kind, a) {
+                    let len = backend.buffer_len(*id)?;
+                    if len < list_len {
+                        return Err(BindError::PairBufferTooShort {
+                            kernel: k.name,
+                            param: p.name,
+                            len,
+                            list_len,
+                        }
+                        .into());
+                    }
+                }
+            }
+        }
         Ok(ResolvedLaunch { n, args, neighbors })
     }
 
@@ -328,7 +357,7 @@ impl<'s> KernelLaunch<'s> {
             (*id, format!("buffer {id:?}"))
         } else {
             match p.kind {
-                ParamKind::Array | ParamKind::Scatter => {
+                ParamKind::Array | ParamKind::Scatter | ParamKind::Pair | ParamKind::PairOut => {
                     return Err(BindError::MissingBuffer {
                         kernel,
                         param: p.name,

@@ -11,6 +11,10 @@ use adasph_runtime::kernel;
 /// The DFSPH factor (Bender & Koschier 2017, eq. 9, with per-particle mass and the boundary
 /// gradient g_b): alpha_i = 1 / ((g_f + beta g_b) . (g_f + g_b) + sum_j m_i m_j |grad W_ij|^2),
 /// g_f = sum_j m_j grad W_ij; 0 for a particle without neighbours.
+///
+/// Positions stay put until the step's end, so it also keeps grad W_ij per pair for the
+/// solver iterations (`grad_w_ij`; SPlisHSPlasH precomputes V_j grad W_ij the same way) and
+/// counts the neighbours well inside the support for the divergence solve.
 #[kernel]
 pub fn dfsph_factor(
     x: Field<Vec>,
@@ -20,17 +24,32 @@ pub fn dfsph_factor(
     beta: Param<Real>,
     period: Param<Vec>,
     alpha: Out<Real>,
+    close_neighbors: Out<u32>,
+    grad_w_ij: PairOut<Vec>,
 ) {
     let mut gf = vec_zero();
     let mut squares = 0.0;
+    let mut count = 0u32;
     for j in neighbors() {
-        let g = m[j] * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+        let r = min_image(x[i] - x[j], period);
+        let hij = 0.5 * (h[i] + h[j]);
+        let grad = grad_w(r, hij);
+        grad_w_ij[j] = grad;
+        let g = m[j] * grad;
         gf += g;
         squares += m[i] / m[j] * dot(g, g);
+        // Only neighbours well inside the support count: a lattice with h = 2 dx has many
+        // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
+        // decides, so counting them would flip the divergence solve's threshold between
+        // backends.
+        if dot(r, r) < 0.998 * hij * hij {
+            count += 1u32;
+        }
     }
     let gb = boundary_gradient[i];
     let denominator = dot(gf + beta * gb, gf + gb) + squares;
     alpha[i] = select(denominator > 1e-9, 1.0 / max(denominator, 1e-9), 0.0);
+    close_neighbors[i] = count;
 }
 
 /// Constant-density step: predicted density rho*_i = rho_i + dt D rho_i / Dt from the current
@@ -41,24 +60,23 @@ pub fn dfsph_factor(
 /// only while the solve goes on, so the pressures always equal the applied corrections.
 #[kernel]
 pub fn dfsph_density_pressure(
-    x: Field<Vec>,
     v: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
     rho: Field<Real>,
     alpha: Field<Real>,
     boundary_gradient: Field<Vec>,
+    grad_w_ij: Pair<Vec>,
     rho0: Param<Real>,
     dt: Param<Real>,
     support_mass_density: Param<Real>,
-    period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
     for j in neighbors() {
-        rate += m[j] * dot(v[i] - v[j], grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j])));
+        rate += m[j] * dot(v[i] - v[j], grad_w_ij[j]);
     }
     let e = max(rho[i] + dt * rate - rho0, 0.0) * own_pressure_weight(m[i], h[i], support_mass_density);
     deviation[i] = e / rho0;
@@ -69,40 +87,33 @@ pub fn dfsph_density_pressure(
 /// Divergence step: the density change rate D rho_i / Dt (only compression, eq. 8),
 /// dp_i = max(D rho / Dt, 0) rho_i^2 alpha_i / dt, applied like the density step's, and
 /// `deviation` = dt max(D rho / Dt, 0) / rho0. A particle with fewer than `min_neighbors`
-/// fluid neighbours closer than 0.999 h_ij (itself excluded) is left alone, as in SPlisHSPlasH: its rate measures
-/// the missing neighbourhood, not a compression, and correcting it launches spray particles.
+/// fluid neighbours closer than 0.999 h_ij (itself excluded; `close_neighbors` of the factor)
+/// is left alone, as in SPlisHSPlasH: its rate measures the missing neighbourhood, not a
+/// compression, and correcting it launches spray particles.
 #[kernel]
 pub fn dfsph_divergence_pressure(
-    x: Field<Vec>,
     v: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
     rho: Field<Real>,
     alpha: Field<Real>,
     boundary_gradient: Field<Vec>,
+    close_neighbors: Field<u32>,
+    grad_w_ij: Pair<Vec>,
     rho0: Param<Real>,
     dt: Param<Real>,
     min_neighbors: Param<u32>,
     support_mass_density: Param<Real>,
-    period: Param<Vec>,
     deviation: Out<Real>,
     dp: Out<Real>,
     dp_rho2: Out<Real>,
 ) {
     let mut rate = dot(v[i], boundary_gradient[i]);
-    let mut count = 0u32;
     for j in neighbors() {
-        let r = min_image(x[i] - x[j], period);
-        let hij = 0.5 * (h[i] + h[j]);
-        rate += m[j] * dot(v[i] - v[j], grad_w(r, hij));
-        // Only neighbours well inside the support count: a lattice with h = 2 dx has many
-        // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
-        // decides, so counting them would flip this threshold between backends.
-        if dot(r, r) < 0.998 * hij * hij {
-            count += 1u32;
-        }
+        rate += m[j] * dot(v[i] - v[j], grad_w_ij[j]);
     }
-    let e = select(count > min_neighbors, max(rate, 0.0), 0.0) * own_pressure_weight(m[i], h[i], support_mass_density);
+    let e = select(close_neighbors[i] > min_neighbors, max(rate, 0.0), 0.0)
+        * own_pressure_weight(m[i], h[i], support_mass_density);
     deviation[i] = dt * e / rho0;
     dp[i] = e * rho[i] * rho[i] * alpha[i] / dt;
     dp_rho2[i] = dp[i] / (rho[i] * rho[i]);
@@ -128,20 +139,18 @@ pub fn accumulate_divergence_pressure(dp: Field<Real>, pv: InOut<Real>, pv_step:
 /// particle instead of one per pair).
 #[kernel]
 pub fn pressure_velocity_update(
-    x: Field<Vec>,
     m: Field<Real>,
-    h: Field<Real>,
     dp_rho2: Field<Real>,
     boundary_gradient: Field<Vec>,
+    grad_w_ij: Pair<Vec>,
     beta: Param<Real>,
     dt: Param<Real>,
-    period: Param<Vec>,
     v: InOut<Vec>,
 ) {
     let own = dp_rho2[i];
     let mut acc = beta * own * boundary_gradient[i];
     for j in neighbors() {
-        acc += m[j] * (own + dp_rho2[j]) * grad_w(min_image(x[i] - x[j], period), 0.5 * (h[i] + h[j]));
+        acc += m[j] * (own + dp_rho2[j]) * grad_w_ij[j];
     }
     v[i] -= dt * acc;
 }

@@ -1110,6 +1110,16 @@ const DEDICATED: &[(&str, &str)] = &[
 
 /// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or
 /// `Vec` arrays are filled with random values; index arrays and scatter targets cannot be.
+/// A buffer's zero of element type `ty`.
+fn zero_of(ty: ElemType) -> adasph_runtime::ParamValue {
+    match ty {
+        ElemType::Real => adasph_runtime::ParamValue::Real(0.0),
+        ElemType::Vec => adasph_runtime::ParamValue::Vec([0.0; 3]),
+        ElemType::U32 => adasph_runtime::ParamValue::U32(0),
+        ElemType::I32 => adasph_runtime::ParamValue::I32(0),
+    }
+}
+
 fn sweepable(k: &KernelMeta) -> bool {
     k.params.iter().all(|p| match p.kind {
         ParamKind::Scatter => false,
@@ -1336,6 +1346,7 @@ cross_backend!(every_kernel_on_random_inputs, |backend: &mut dyn Backend,
                 .collect();
             let mut launch = KernelLaunch::new(k, &set);
             let mut buffers = Vec::new();
+            let mut pair_outputs = Vec::new();
             for p in k.params {
                 match p.kind {
                     ParamKind::Param => {
@@ -1345,6 +1356,21 @@ cross_backend!(every_kernel_on_random_inputs, |backend: &mut dyn Backend,
                         let data = random_column(p.ty, 4 * n.max(256), dim, seed_of(&[k.name, p.name]));
                         let id = backend.alloc(p.ty, data.len(dim)).unwrap();
                         backend.upload(id, &data).unwrap();
+                        buffers.push(id);
+                        launch = launch.buffer(p.name, id);
+                    }
+                    // Pair columns run parallel to the own neighbour list.
+                    ParamKind::Pair => {
+                        let data = random_column(p.ty, own.list.len(), dim, seed_of(&[k.name, p.name]));
+                        let id = backend.alloc(p.ty, data.len(dim)).unwrap();
+                        backend.upload(id, &data).unwrap();
+                        buffers.push(id);
+                        launch = launch.buffer(p.name, id);
+                    }
+                    ParamKind::PairOut => {
+                        let id = backend.alloc(p.ty, own.list.len()).unwrap();
+                        backend.fill(id, zero_of(p.ty)).unwrap();
+                        pair_outputs.push((p.name, id));
                         buffers.push(id);
                         launch = launch.buffer(p.name, id);
                     }
@@ -1408,6 +1434,17 @@ cross_backend!(every_kernel_on_random_inputs, |backend: &mut dyn Backend,
                     }
                     other => {
                         out.host(label(p.name), other, Tolerance::EXACT);
+                    }
+                }
+            }
+            for (name, id) in pair_outputs {
+                match backend.download(id).unwrap() {
+                    HostData::Real(v) | HostData::Vec(v) => {
+                        let (f, g) = sweep_bounds(&v);
+                        out.real_with(label(name), &v, f, g);
+                    }
+                    other => {
+                        out.host(label(name), &other, Tolerance::EXACT);
                     }
                 }
             }

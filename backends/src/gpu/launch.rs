@@ -35,6 +35,8 @@ fn kind_name(kind: ParamKind) -> &'static str {
         ParamKind::Param => "Param",
         ParamKind::Array => "Array",
         ParamKind::Scatter => "Scatter",
+        ParamKind::Pair => "Pair",
+        ParamKind::PairOut => "PairOut",
     }
 }
 

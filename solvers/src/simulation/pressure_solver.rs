@@ -3,9 +3,12 @@
 
 use crate::dfsph::*;
 use crate::fluid::advance_velocity;
+use crate::neighbors::cell_structure::Scratch;
 use crate::wcsph::{pressure_acceleration, tait_pressure};
 use adasph_runtime::scene::SolverSpec;
-use adasph_runtime::{Backend, BufferId, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError};
+use adasph_runtime::{
+    Backend, BufferId, ElemType, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError,
+};
 
 /// What a solver sees of the step.
 pub struct StepContext<'a> {
@@ -114,6 +117,8 @@ pub struct Dfsph {
     /// The dt each solve last ran with: warm starts rescale to the current dt.
     pub density_dt: f64,
     pub divergence_dt: f64,
+    /// grad W_ij per pair of the fluid's neighbour list, written by the factor each step.
+    grad_w_ij: Scratch,
 }
 
 impl Dfsph {
@@ -129,11 +134,13 @@ impl Dfsph {
             divergence_min_iterations: s.divergence_min_iterations,
             max_iterations: s.max_iterations,
             warm_start: s.warm_start,
+            grad_w_ij: Scratch::default(),
         }
     }
 
-    fn update_velocity(ctx: &mut StepContext<'_>) -> Result<(), RuntimeError> {
+    fn update_velocity(&self, ctx: &mut StepContext<'_>) -> Result<(), RuntimeError> {
         KernelLaunch::new(&pressure_velocity_update, ctx.fluid)
+            .buffer("grad_w_ij", self.grad_w_ij.get())
             .real("beta", ctx.beta)
             .real("dt", ctx.dt)
             .neighbors(None, ctx.neighbors)
@@ -150,7 +157,7 @@ impl Dfsph {
         let n = ctx.fluid.len().max(1) as f64;
         let mut report = SolveReport::default();
         loop {
-            Self::measure(ctx, solve)?;
+            self.measure(ctx, solve)?;
             let sum = KernelLaunch::new(&deviation_sum, ctx.fluid).run(&mut *ctx.backend)?;
             report.error_percent = 100.0 * sum.as_real().unwrap_or(f64::NAN) / n;
             let converged =
@@ -159,7 +166,7 @@ impl Dfsph {
                 break;
             }
             KernelLaunch::new(solve.accumulate, ctx.fluid).run(&mut *ctx.backend)?;
-            Self::update_velocity(ctx)?;
+            self.update_velocity(ctx)?;
             report.iterations += 1;
         }
         Ok(report)
@@ -167,8 +174,9 @@ impl Dfsph {
 
     /// `solve.kernel`: each particle's deviation under the current velocities and the
     /// increment that would remove it.
-    fn measure(ctx: &mut StepContext<'_>, solve: &Solve) -> Result<(), RuntimeError> {
+    fn measure(&self, ctx: &mut StepContext<'_>, solve: &Solve) -> Result<(), RuntimeError> {
         let mut launch = KernelLaunch::new(solve.kernel, ctx.fluid)
+            .buffer("grad_w_ij", self.grad_w_ij.get())
             .real("rho0", ctx.rest_density)
             .real("dt", ctx.dt)
             .real("support_mass_density", ctx.support_mass_density)
@@ -206,7 +214,7 @@ impl Dfsph {
                 .buffer("p_step", step)
                 .real("scale", scale)
                 .run(&mut *ctx.backend)?;
-            Self::update_velocity(ctx)?;
+            self.update_velocity(ctx)?;
         } else {
             for id in [total, step] {
                 ctx.backend.fill(id, adasph_runtime::ParamValue::Real(0.0))?;
@@ -287,7 +295,10 @@ impl PressureSolver for Dfsph {
     }
 
     fn prepare(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
+        let pairs = ctx.backend.buffer_len(ctx.neighbors.list)?;
+        let grad_w_ij = self.grad_w_ij.ensure(&mut *ctx.backend, ElemType::Vec, pairs)?;
         KernelLaunch::new(&dfsph_factor, ctx.fluid)
+            .buffer("grad_w_ij", grad_w_ij)
             .real("beta", ctx.beta)
             .neighbors(None, ctx.neighbors)
             .run(&mut *ctx.backend)?;
