@@ -345,7 +345,14 @@ impl Body {
                             span,
                         })
                     }
-                    Kind::Field | Kind::Array | Kind::Pair => err(
+                    Kind::Pair => err(
+                        name_span,
+                        format!(
+                            "cannot write `{name}`: it is a read-only `Pair`; declare it `PairOut<{}>` to write it",
+                            p.ty.name()
+                        ),
+                    ),
+                    Kind::Field | Kind::Array => err(
                         name_span,
                         format!(
                             "cannot write `{name}`: it is a read-only `{}`; declare it `Out<{}>` or `InOut<{}>` to write it",
@@ -875,6 +882,15 @@ impl Body {
         }
         if let Some(k) = self.param_index(&name) {
             let prm = &self.params[k];
+            if matches!(prm.kind, Kind::Pair | Kind::PairOut) {
+                return err(
+                    span,
+                    format!(
+                        "`{name}` is a per-pair `{}`: index it with a `neighbors()` loop variable, e.g. `{name}[j]`",
+                        prm.kind.name()
+                    ),
+                );
+            }
             if prm.kind != Kind::Param {
                 return err(
                     span,

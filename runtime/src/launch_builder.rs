@@ -187,7 +187,8 @@ impl<'s> KernelLaunch<'s> {
         self
     }
 
-    /// Bind an `Array` or `Scatter` parameter, or override a field with another buffer.
+    /// Bind an `Array`, `Scatter`, `Pair` or `PairOut` parameter, or override a field with
+    /// another buffer.
     pub fn buffer(mut self, name: &str, id: BufferId) -> Self {
         bind(&mut self.buffers, name.to_string(), id);
         self

@@ -1108,8 +1108,6 @@ const DEDICATED: &[(&str, &str)] = &[
     ("place_children", "solvers/tests/adaptivity.rs"),
 ];
 
-/// Whether the generic sweep can build inputs for `k`: fields, uniform values and `Real` or
-/// `Vec` arrays are filled with random values; index arrays and scatter targets cannot be.
 /// A buffer's zero of element type `ty`.
 fn zero_of(ty: ElemType) -> adasph_runtime::ParamValue {
     match ty {
@@ -1120,6 +1118,9 @@ fn zero_of(ty: ElemType) -> adasph_runtime::ParamValue {
     }
 }
 
+/// Whether the generic sweep can build inputs for `k`: fields, uniform values, pair columns
+/// and `Real` or `Vec` arrays are filled with random values; index arrays and scatter
+/// targets cannot be.
 fn sweepable(k: &KernelMeta) -> bool {
     k.params.iter().all(|p| match p.kind {
         ParamKind::Scatter => false,

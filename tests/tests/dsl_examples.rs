@@ -277,6 +277,24 @@ pub fn hash(id: Field<u32>, hashed: Out<u32>) {
     hashed[i] = (id[i] * 2654435761u32) ^ (id[i] >> 16);
 }
 
+/// Store grad W_ij per pair of the list, for later kernels over the same list and positions.
+#[kernel]
+pub fn pair_gradients(x: Field<Vec>, h: Field<Real>, grad: PairOut<Vec>) {
+    for j in neighbors() {
+        grad[j] = grad_w(x[i] - x[j], 0.5 * (h[i] + h[j]));
+    }
+}
+
+/// sum_j m_j grad W_ij from the stored pair gradients: no kernel evaluation, no positions.
+#[kernel]
+pub fn mass_gradient(m: Field<Real>, grad: Pair<Vec>, g: Out<Vec>) {
+    let mut sum = vec_zero();
+    for j in neighbors() {
+        sum += m[j] * grad[j];
+    }
+    g[i] = sum;
+}
+
 // ============================================================================ checks
 
 fn all_kernels() -> Vec<&'static KernelMeta> {
@@ -303,6 +321,8 @@ fn all_kernels() -> Vec<&'static KernelMeta> {
         &cell_start,
         &cell_population,
         &hash,
+        &pair_gradients,
+        &mass_gradient,
     ]
 }
 
@@ -411,7 +431,7 @@ fn every_example_validates_with_naga() {
 // ------------------------------------------------------------------------- metadata
 
 use ElemType::{I32, Real as R, U32, Vec as V};
-use ParamKind::{Array, Field, InOut, Out, Param, Scatter};
+use ParamKind::{Array, Field, InOut, Out, Pair, PairOut, Param, Scatter};
 
 /// (name, kind, type, set, read at i, read at another index, written)
 type P = (
@@ -606,6 +626,29 @@ fn metadata_is_what_the_document_says() {
         F,
         None,
     );
+    // A `PairOut` counts as written, a `Pair` as read elsewhere (at the pair of i and j).
+    check(
+        &pair_gradients,
+        &[
+            ("x", Field, V, None, T, T, F),
+            ("h", Field, R, None, T, T, F),
+            ("grad", PairOut, V, None, F, F, T),
+        ],
+        OWN,
+        F,
+        None,
+    );
+    check(
+        &mass_gradient,
+        &[
+            ("m", Field, R, None, F, T, F),
+            ("grad", Pair, V, None, F, T, F),
+            ("g", Out, V, None, F, F, T),
+        ],
+        OWN,
+        F,
+        None,
+    );
     let _ = I32;
 }
 
@@ -674,6 +717,20 @@ fn launch<'a>(
         sph_kernel: SphKernelKind::WendlandC4,
         sdf,
         periodic: false,
+    }
+}
+
+/// [`launch`] with another SPH kernel function.
+fn kernel_launch<'a>(
+    sph_kernel: SphKernelKind,
+    n: usize,
+    args: Vec<CpuArg<'a, S, 3>>,
+    neighbors: Vec<NeighborCsr<'a>>,
+    sdf: &'a SdfScene,
+) -> CpuLaunch<'a, S, 3> {
+    CpuLaunch {
+        sph_kernel,
+        ..launch(n, args, neighbors, sdf)
     }
 }
 
@@ -912,4 +969,125 @@ fn examples_compute_what_the_document_says() {
     assert_eq!(tait::<f64, 3, WendlandC4>(900.0, 1000.0, 1e5), 0.0);
     let p = tait::<f64, 3, WendlandC4>(1010.0, 1000.0, 1e5);
     assert!((p - 1e5 * (1.01f64.powf(7.0) - 1.0)).abs() < 1e-6);
+}
+
+/// `pair_gradients` then `mass_gradient` on the f64 CPU code: random particles with
+/// supports of different sizes, a brute-force neighbour list in a shuffled order (the pair
+/// slots follow the list, not the particle order), spare slots after the last pair, and both
+/// SPH kernel functions. The pair values must be grad W(x_i - x_j, h_ij) of the reference
+/// implementation (tests/src/lib.rs, Dehnen & Aly 2012) at their list position, the spare
+/// slots must keep their values, and the sums must be the direct O(n^2) sums.
+#[test]
+fn pair_examples_compute_what_the_document_says() {
+    use adasph_tests::{Rng, reference_grad_w_over_r};
+    let none = SdfScene::default();
+    let n = 200;
+    let mut rng = Rng::new(2024);
+    let x: Vec<V3> = (0..n).map(|_| v3(rng.unit(), rng.unit(), rng.unit())).collect();
+    let h: Vec<f64> = (0..n).map(|_| 0.25 + 0.15 * rng.unit()).collect();
+    let m: Vec<f64> = (0..n).map(|_| 0.5 + rng.unit()).collect();
+    let dist = |a: V3, b: V3| (0..3).map(|k| (a.0[k] - b.0[k]).powi(2)).sum::<f64>().sqrt();
+    let within = |a: usize, b: usize| dist(x[a], x[b]) < 0.5 * (h[a] + h[b]);
+
+    // Brute-force CSR lists (j = i included), each shuffled.
+    let mut off = vec![0u32];
+    let mut list = Vec::new();
+    for a in 0..n {
+        let mut mine: Vec<u32> = (0..n).filter(|&b| within(a, b)).map(|b| b as u32).collect();
+        for k in (1..mine.len()).rev() {
+            mine.swap(k, rng.below(k as u64 + 1) as usize);
+        }
+        list.extend(mine);
+        off.push(list.len() as u32);
+    }
+    let pairs = list.len();
+    assert!(
+        pairs > 10 * n,
+        "{pairs} pairs: the fixture should give every particle neighbours"
+    );
+    let nb = NeighborCsr {
+        offsets: &off,
+        list: &list,
+    };
+
+    let spare = 5;
+    let sentinel = v3(7.0, -7.0, 7.0);
+    for kind in [SphKernelKind::WendlandC4, SphKernelKind::CubicSpline] {
+        // pair_gradients: one value per list position (and spare slots that no pair owns)
+        let mut grad = vec![sentinel; pairs + spare];
+        {
+            let c = kernel_launch(
+                kind,
+                n,
+                vec![
+                    CpuArg::Vec(&x),
+                    CpuArg::Real(&h),
+                    CpuArg::VecOut(OutCol::new(&mut grad)),
+                ],
+                vec![nb],
+                &none,
+            );
+            assert_eq!((pair_gradients.cpu_f64_3)(&c), Reduced::None);
+        }
+        let reference = |a: usize, b: usize| {
+            let r = x[a] - x[b];
+            let s = reference_grad_w_over_r(kind, 3, dist(x[a], x[b]), 0.5 * (h[a] + h[b]));
+            SVec([s * r.0[0], s * r.0[1], s * r.0[2]])
+        };
+        let largest = (0..pairs).fold(0.0f64, |l, k| l.max(dist(grad[k], v3(0.0, 0.0, 0.0))));
+        assert!(largest > 0.0);
+        for a in 0..n {
+            for pos in off[a] as usize..off[a + 1] as usize {
+                let b = list[pos] as usize;
+                let want = reference(a, b);
+                let err = dist(grad[pos], want);
+                assert!(
+                    err <= 1e-12 * largest,
+                    "{kind:?}: pair ({a}, {b}) at list position {pos}: {:?}, reference {want:?}",
+                    grad[pos]
+                );
+                if a == b {
+                    assert_eq!(grad[pos], v3(0.0, 0.0, 0.0), "grad W_ii = 0");
+                }
+            }
+        }
+        assert!(
+            grad[pairs..].iter().all(|&g| g == sentinel),
+            "slots that no pair owns keep their values"
+        );
+
+        // mass_gradient: sum_j m_j grad W_ij read back from the pair values
+        let mut g = vec![sentinel; n];
+        {
+            let c = kernel_launch(
+                kind,
+                n,
+                vec![
+                    CpuArg::Real(&m),
+                    CpuArg::Vec(&grad),
+                    CpuArg::VecOut(OutCol::new(&mut g)),
+                ],
+                vec![nb],
+                &none,
+            );
+            (mass_gradient.cpu_f64_3)(&c);
+        }
+        for (a, &got) in g.iter().enumerate() {
+            // The direct O(n^2) sum over all particles, in particle order.
+            let (mut want, mut magnitude) = (v3(0.0, 0.0, 0.0), 0.0);
+            for (b, &mb) in m.iter().enumerate() {
+                if within(a, b) {
+                    let t = reference(a, b);
+                    want += SVec([mb * t.0[0], mb * t.0[1], mb * t.0[2]]);
+                    magnitude += mb * dist(t, v3(0.0, 0.0, 0.0));
+                }
+            }
+            // Relative to sum_j m_j |grad W_ij|: the sum cancels, its terms do not.
+            let err = dist(got, want);
+            assert!(
+                err <= 1e-12 * magnitude,
+                "{kind:?}: particle {a}: {got:?}, direct sum {want:?} (|err| {err:e}, sum of |terms| {magnitude:e})"
+            );
+        }
+    }
 }
