@@ -168,7 +168,8 @@ fn dam_break_3d_is_splishsplash_dam_break_model() {
     assert_eq!(s.solver.kind, SolverKind::Dfsph);
     assert_eq!(s.solver.density_tolerance_percent, 0.05);
     assert_eq!(s.solver.divergence_tolerance_percent, 0.1);
-    assert_eq!(s.viscosity.kind, ViscosityKind::Xsph);
+    // DamBreakModel's "Standard viscosity" (viscosityMethod 1): a Laplacian one, nu = 0.01.
+    assert_eq!(s.viscosity.kind, ViscosityKind::Laplacian);
     assert_eq!(s.viscosity.coefficient, 0.01);
     assert_eq!(s.time.cfl, 1.0);
     assert_eq!(s.time.dt_max, 0.005);

@@ -106,7 +106,7 @@ fn model_terms(sel: BackendSelector, dim: u32, points: &[Vec<f64>]) -> Option<(V
     let x: Vec<f64> = points.iter().flatten().copied().collect();
     fluid.upload(b, "x", &HostData::Vec(x)).unwrap();
     fluid.upload(b, "h", &HostData::Real(vec![H; n])).unwrap();
-    model.update(b, &fluid).unwrap();
+    model.update(b, &fluid, None).unwrap();
     let get = |b: &mut dyn adasph_runtime::Backend, name: &str| match fluid.download(b, name).unwrap() {
         HostData::Real(v) | HostData::Vec(v) => v,
         other => panic!("{name}: unexpected {other:?}"),

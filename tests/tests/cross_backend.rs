@@ -566,13 +566,25 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
         half_extents: [0.5; 3],
         inverted: true,
     };
-    // Fluid supports up to the boundary's (the boundary's cells are one support wide).
+    // Fluid supports up to the boundary's (the boundary's cells are one support wide); one
+    // particle has the boundary's support, so that the fluid's cells can be the boundary's.
     let h_wall = 0.1;
-    let p = random_exact_particles(dim, 1200, 0.0625, h_wall, 81);
+    let mut p = random_exact_particles(dim, 1200, 0.0625, h_wall, 81);
+    // The fixture rounds 0.1 up to 410 units; the largest fluid support must be h_wall.
+    for h in &mut p.h {
+        *h = h.min(409.0 * adasph_tests::EXACT_UNIT);
+    }
+    p.h[0] = h_wall;
     let n = p.len();
-    for sph in SPH_KINDS {
+    let (grid_lo, grid_hi) = ([-0.5; 3], [1.5; 3]);
+    // Boundary cells looked up per fluid particle, then per fluid cell of a shared grid.
+    for (sph, shared) in SPH_KINDS.into_iter().flat_map(|k| [(k, false), (k, true)]) {
         backend.set_sph_kernel(sph);
-        let mut wall = ParticleBoundary::new(
+        let options = WallOptions {
+            fluid_grid: shared.then_some((grid_lo, grid_hi)),
+            ..WallOptions::default()
+        };
+        let mut wall = ParticleBoundary::with_options(
             backend,
             std::slice::from_ref(&tank),
             &[],
@@ -582,9 +594,10 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
             0.05,
             h_wall,
             RHO0,
+            &options,
         )
         .unwrap();
-        let fluid = make_set(
+        let mut fluid = make_set(
             backend,
             "fluid",
             &[
@@ -594,7 +607,17 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
                 ("boundary_gradient", HostData::Vec(vec![0.0; n * dim as usize])),
             ],
         );
-        wall.update(backend, &fluid).unwrap();
+        let mut search = NeighborSearch::new(dim, grid_lo, grid_hi);
+        if shared {
+            search.update(backend, &mut fluid).unwrap();
+            wall.update(backend, &fluid, Some(search.cells())).unwrap();
+        } else {
+            wall.update(backend, &fluid, None).unwrap();
+        }
+        assert_eq!(wall.around_by_cell(), shared, "{sel}: boundary cells per fluid cell");
+        let mode = if shared { "per cell" } else { "per particle" };
+        let fx = fluid.download(backend, "x").unwrap().as_real().unwrap().to_vec();
+        let fh = fluid.download(backend, "h").unwrap().as_real().unwrap().to_vec();
         let rho_b = fluid
             .download(backend, "boundary_density")
             .unwrap()
@@ -615,9 +638,9 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
         for i in 0..n {
             let (mut rho, mut grad, mut scale) = (0.0, vec![0.0; d], 0.0);
             for b in 0..bh.len() {
-                let r: Vec<f64> = (0..d).map(|a| p.x[i * d + a] - bx[b * d + a]).collect();
+                let r: Vec<f64> = (0..d).map(|a| fx[i * d + a] - bx[b * d + a]).collect();
                 let len = r.iter().map(|c| c * c).sum::<f64>().sqrt();
-                let hib = 0.5 * (p.h[i] + bh[b]);
+                let hib = 0.5 * (fh[i] + bh[b]);
                 let w = psi[b] * reference_w(sph, dim, len, hib);
                 let g = psi[b] * reference_grad_w_over_r(sph, dim, len, hib);
                 rho += w;
@@ -633,13 +656,13 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
             };
             assert!(
                 tol.allows(rho_b[i], rho),
-                "{sel} {sph:?}: boundary density of {i}: {} vs {rho}",
+                "{sel} {sph:?} {mode}: boundary density of {i}: {} vs {rho}",
                 rho_b[i]
             );
             for a in 0..d {
                 assert!(
                     tol.allows(gradient[i * d + a], grad[a]),
-                    "{sel} {sph:?}: boundary gradient of {i}, axis {a}: {} vs {}",
+                    "{sel} {sph:?} {mode}: boundary gradient of {i}, axis {a}: {} vs {}",
                     gradient[i * d + a],
                     grad[a]
                 );
@@ -647,9 +670,10 @@ cross_backend!(particle_boundary_terms_from_cells, |backend: &mut dyn Backend,
         }
         assert!(near > n / 10, "{sel}: only {near} fluid particles near the wall");
         let (f, g) = sweep_bounds(&rho_b);
-        out.real_with(format!("{sph:?} boundary_density"), &rho_b, f, g);
+        out.real_with(format!("{sph:?} {mode} boundary_density"), &rho_b, f, g);
         let (f, g) = sweep_bounds(&gradient);
-        out.real_with(format!("{sph:?} boundary_gradient"), &gradient, f, g);
+        out.real_with(format!("{sph:?} {mode} boundary_gradient"), &gradient, f, g);
+        search.release(backend);
         fluid.free(backend);
         wall.release(backend);
     }
@@ -674,7 +698,15 @@ cross_backend!(no_slip_wall_friction_from_cells, |backend: &mut dyn Backend,
     let wall_velocity = [0.3, -0.2, 0.1];
     let h_wall = 0.1;
     let (nu, rho0) = (0.01, RHO0);
-    let p = random_exact_particles(dim, 1200, 0.0625, h_wall, 82);
+    let mut p = random_exact_particles(dim, 1200, 0.0625, h_wall, 82);
+    // The fixture rounds 0.1 up to 410 units; the largest fluid support must be h_wall.
+    for h in &mut p.h {
+        *h = h.min(409.0 * adasph_tests::EXACT_UNIT);
+    }
+    // One particle with the wall's support: the fluid's cells are then the wall's
+    // (`fluid_grid`), and the wall's cells are looked up per fluid cell (the per-particle
+    // lookup is in `particle_boundary_terms_from_cells`).
+    p.h[0] = h_wall;
     let n = p.len();
     let d = dim as usize;
     let mut rng = Rng::new(83);
@@ -683,6 +715,7 @@ cross_backend!(no_slip_wall_friction_from_cells, |backend: &mut dyn Backend,
     let options = WallOptions {
         friction: true,
         primitive_velocities: vec![wall_velocity],
+        fluid_grid: Some(([-0.5; 3], [1.5; 3])),
         ..WallOptions::default()
     };
     let sph = SphKernelKind::CubicSpline;
@@ -715,7 +748,8 @@ cross_backend!(no_slip_wall_friction_from_cells, |backend: &mut dyn Backend,
     );
     let mut search = NeighborSearch::new(dim, [-0.5; 3], [1.5; 3]);
     search.update(backend, &mut fluid).unwrap();
-    wall.update(backend, &fluid).unwrap();
+    wall.update(backend, &fluid, Some(search.cells())).unwrap();
+    assert!(wall.around_by_cell(), "{sel}: one grid for the fluid and the wall");
     wall.add_friction(backend, &fluid, search.cells(), nu, rho0).unwrap();
     let real = |set: &ParticleSet, backend: &mut dyn Backend, f: &str| {
         set.download(backend, f).unwrap().as_real().unwrap().to_vec()

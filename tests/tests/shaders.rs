@@ -312,8 +312,9 @@ fn uniform_layout_of_vec_and_real_params_in_3d() {
     assert_eq!(uniform_layout(k, 2).size, 48);
     check_reflection(k, 3);
     check_reflection(k, 2);
-    // particle_boundary_friction: cells: u32, nu: Real, rho0: Real, period: Vec. The vec3
-    // is 16-aligned: it starts at 16 after three 4-byte members.
+    // particle_boundary_friction: n, cells, by_cell: u32, nu: Real, rho0: Real, period: Vec.
+    // The vec3 is 16-aligned: it starts at 32 after five 4-byte members, and the block is
+    // padded to a multiple of 16.
     let k = kernel_named("particle_boundary_friction");
     assert_eq!(
         uniform_layout(k, 3)
@@ -321,8 +322,8 @@ fn uniform_layout_of_vec_and_real_params_in_3d() {
             .iter()
             .map(|m| m.offset)
             .collect::<Vec<_>>(),
-        vec![0, 4, 8, 12, 16]
+        vec![0, 4, 8, 12, 16, 32]
     );
-    assert_eq!(uniform_layout(k, 3).size, 32);
+    assert_eq!(uniform_layout(k, 3).size, 48);
     check_reflection(k, 3);
 }

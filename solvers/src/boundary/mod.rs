@@ -11,6 +11,7 @@ pub mod sdf;
 pub use particles::{ParticleBoundary, WallOptions};
 pub use sdf::SdfBoundary;
 
+use crate::neighbors::CellStructure;
 use adasph_runtime::{Backend, KernelMeta, ParticleSet, RuntimeError};
 
 /// The pressure term of a wall mirrors the fluid particle's pressure onto it (p_b = p_i,
@@ -29,7 +30,14 @@ pub trait BoundaryModel: Send {
         Vec::new()
     }
     /// Compute `boundary_density` and `boundary_gradient` for the fluid's current positions.
-    fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError>;
+    /// `fluid_cells` is the fluid's single-level cell structure of its current order, where
+    /// there is one (a boundary may share its grid).
+    fn update(
+        &mut self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        fluid_cells: Option<&CellStructure>,
+    ) -> Result<(), RuntimeError>;
     /// Called after positions advance.
     fn after_advance(&mut self, _backend: &mut dyn Backend, _fluid: &ParticleSet) -> Result<(), RuntimeError> {
         Ok(())

@@ -5,11 +5,11 @@
 
 use super::{BoundaryModel, mesh_sampling, sampling};
 use crate::neighbors::cell_structure::Scratch;
-use crate::neighbors::neighbor_list::around_cells;
+use crate::neighbors::neighbor_list::{around_cells, around_points};
 use crate::neighbors::{CellGrid, CellStructure, NeighborList};
 use adasph_runtime::{
     Backend, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SdfPrimitive,
-    TriangleMesh, kernel,
+    TriangleMesh, func, kernel,
 };
 
 /// Psi_b = rho0 V_b with Akinci's V_b = 1 / sum_k W(x_b - x_k, h_bk) over the boundary's own
@@ -33,10 +33,20 @@ pub fn boundary_volume(
     psi[i] = min(rho0 / sum, max_psi);
 }
 
+/// The row of `around` of fluid particle i: its own (`by_cell == 0`) or its fluid cell's
+/// (`by_cell == 1`, particle i in cell `run_rank[i] + run_start[i] - 1` of a fluid structure
+/// in the boundary's grid, whose particles share their cells around). The kernels read the
+/// run arrays at `i by_cell`, so without cells they may be one-element placeholders.
+#[func]
+pub fn around_row(i: u32, run_start: u32, run_rank: u32, by_cell: u32) -> u32 {
+    select(by_cell == 1u32, run_rank + run_start - 1u32, i) * select(DIM == 2, 9u32, 27u32)
+}
+
 /// The boundary's density contribution and gradient sum at every fluid particle, straight
-/// from the boundary's cell structure: `around` holds, for each fluid particle, the occupied
-/// boundary cells around it (`neighbor_cells`), so no fluid-boundary list is built. Only
-/// pairs within the support are summed, in cell order: the sums of a list would be the same.
+/// from the boundary's cell structure: `around` holds, for each fluid particle or each
+/// fluid cell (`around_row`), the occupied boundary cells around it (`neighbor_cells`), so no
+/// fluid-boundary list is built. Only pairs within the support are summed, in cell order:
+/// the sums of a list would be the same.
 #[kernel]
 pub fn particle_boundary_terms(
     x: Field<Vec>,
@@ -46,7 +56,10 @@ pub fn particle_boundary_terms(
     boundary_psi: Array<Real>,
     cell_begin: Array<u32>,
     around: Array<u32>,
+    run_start: Array<u32>,
+    run_rank: Array<u32>,
     cells: Param<u32>,
+    by_cell: Param<u32>,
     period: Param<Vec>,
     boundary_density: Out<Real>,
     boundary_gradient: Out<Vec>,
@@ -54,8 +67,9 @@ pub fn particle_boundary_terms(
     let mut density = 0.0;
     let mut gradient = vec_zero();
     let stride = select(DIM == 2, 9u32, 27u32);
+    let row = around_row(i, run_start[i * by_cell], run_rank[i * by_cell], by_cell);
     for c in 0..stride {
-        let cell = around[i * stride + c];
+        let cell = around[row + c];
         if cell == cells {
             continue;
         }
@@ -89,7 +103,10 @@ pub fn particle_boundary_friction(
     boundary_v: Array<Vec>,
     cell_begin: Array<u32>,
     around: Array<u32>,
+    run_start: Array<u32>,
+    run_rank: Array<u32>,
     cells: Param<u32>,
+    by_cell: Param<u32>,
     nu: Param<Real>,
     rho0: Param<Real>,
     period: Param<Vec>,
@@ -98,8 +115,9 @@ pub fn particle_boundary_friction(
     let mut acc = vec_zero();
     let stride = select(DIM == 2, 9u32, 27u32);
     let inverse_densities = 1.0 / rho[i] + 1.0 / rho0;
+    let row = around_row(i, run_start[i * by_cell], run_rank[i * by_cell], by_cell);
     for c in 0..stride {
-        let cell = around[i * stride + c];
+        let cell = around[row + c];
         if cell == cells {
             continue;
         }
@@ -171,6 +189,11 @@ pub struct WallOptions {
     pub primitive_velocities: Vec<[f64; 3]>,
     /// The same for each mesh.
     pub mesh_velocities: Vec<[f64; 3]>,
+    /// The bounds of the fluid's search grid: the boundary's cells are then built over the
+    /// same bounds, and while the fluid's cells are as large as the boundary's (uniform
+    /// supports) the two grids are one, so the boundary cells around a fluid particle are
+    /// looked up once per fluid cell (`BoundaryModel::update`). `None`: the walls' own bounds.
+    pub fluid_grid: Option<([f64; 3], [f64; 3])>,
 }
 
 /// Boundary particles sampled on the scene's primitives and their cell structure (built
@@ -184,6 +207,10 @@ pub struct ParticleBoundary {
     friction: bool,
     /// The fluid cells around each boundary particle (ghost velocities).
     ghost_around: Scratch,
+    /// Whether `around` has a row per fluid cell (else per fluid particle).
+    around_by_cell: bool,
+    /// A one-element stand-in for the run arrays when `around` has a row per particle.
+    placeholder: Scratch,
 }
 
 impl ParticleBoundary {
@@ -285,8 +312,10 @@ impl ParticleBoundary {
         }
         let margin = 2.0 * h + layers as f64 * spacing;
         let periodic = options.periodic;
-        let grid_lo = std::array::from_fn(|k| if periodic[k] { lo[k] } else { lo[k] - margin });
-        let grid_hi = std::array::from_fn(|k| if periodic[k] { hi[k] } else { hi[k] + margin });
+        let (grid_lo, grid_hi) = options.fluid_grid.unwrap_or((
+            std::array::from_fn(|k| if periodic[k] { lo[k] } else { lo[k] - margin }),
+            std::array::from_fn(|k| if periodic[k] { hi[k] } else { hi[k] + margin }),
+        ));
         let grid = CellGrid::periodic(dim, grid_lo, grid_hi, h, periodic).map_err(|e| {
             RuntimeError::Backend(adasph_runtime::BackendError::Unsupported(format!("boundary grid: {e}")))
         })?;
@@ -310,6 +339,8 @@ impl ParticleBoundary {
             around: Scratch::default(),
             friction: options.friction,
             ghost_around: Scratch::default(),
+            around_by_cell: false,
+            placeholder: Scratch::default(),
         })
     }
 
@@ -346,6 +377,13 @@ impl ParticleBoundary {
                 .u32("cells", fluid_cells.cells() as u32)
                 .run(backend)?;
         }
+        // The rows of `around` are those of the last update (per fluid cell or particle).
+        let placeholder = self.placeholder.ensure(backend, ElemType::U32, 1)?;
+        let (run_start, run_rank) = if self.around_by_cell {
+            (fluid_cells.run_start.get(), fluid_cells.run_rank.get())
+        } else {
+            (placeholder, placeholder)
+        };
         KernelLaunch::new(&particle_boundary_friction, fluid)
             .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
             .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
@@ -356,11 +394,20 @@ impl ParticleBoundary {
             )
             .buffer("cell_begin", self.cells.cell_begin.get())
             .buffer("around", self.around.get())
+            .buffer("run_start", run_start)
+            .buffer("run_rank", run_rank)
             .u32("cells", self.cells.cells() as u32)
+            .u32("by_cell", self.around_by_cell as u32)
             .real("nu", nu)
             .real("rho0", rho0)
             .run(backend)?;
         Ok(())
+    }
+
+    /// Whether the last update looked the boundary cells up per fluid cell (the fluid's
+    /// cells were in the boundary's grid) rather than per fluid particle.
+    pub fn around_by_cell(&self) -> bool {
+        self.around_by_cell
     }
 
     /// The boundary particles (fields x, h, psi).
@@ -375,12 +422,14 @@ impl ParticleBoundary {
             mut cells,
             mut around,
             mut ghost_around,
+            mut placeholder,
             ..
         } = self;
         set.free(backend);
         cells.release(backend);
         around.release(backend);
         ghost_around.release(backend);
+        placeholder.release(backend);
     }
 }
 
@@ -401,19 +450,38 @@ impl BoundaryModel for ParticleBoundary {
         vec![&boundary_volume]
     }
 
-    fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
+    fn update(
+        &mut self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        fluid_cells: Option<&CellStructure>,
+    ) -> Result<(), RuntimeError> {
         let missing = |f: &str| RuntimeError::NoSuchField {
             set: "boundary".into(),
             field: f.into(),
         };
-        let around = around_cells(backend, &self.set, &self.cells, Some(fluid), &mut self.around)?;
+        // One grid for both: a fluid cell's particles share their boundary cells, so they
+        // are looked up per fluid cell (an eighth of the lookups at h = 2 dx in 3-D).
+        let in_f32 = backend.selector() != adasph_runtime::BackendSelector::CpuF64;
+        let shared = fluid_cells.filter(|c| {
+            c.particles() == fluid.len()
+                && matches!((c.grid(), self.cells.grid()), (Some(a), Some(b)) if a.same_on_device(&b, in_f32))
+        });
+        let around = around_points(backend, &self.cells, fluid, shared, &mut self.around)?;
+        self.around_by_cell = shared.is_some();
+        let placeholder = self.placeholder.ensure(backend, ElemType::U32, 1)?;
+        let (run_start, run_rank) =
+            shared.map_or((placeholder, placeholder), |c| (c.run_start.get(), c.run_rank.get()));
         KernelLaunch::new(&particle_boundary_terms, fluid)
             .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
             .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
             .buffer("boundary_psi", self.set.buffer("psi").ok_or_else(|| missing("psi"))?)
             .buffer("cell_begin", self.cells.cell_begin.get())
             .buffer("around", around)
+            .buffer("run_start", run_start)
+            .buffer("run_rank", run_rank)
             .u32("cells", self.cells.cells() as u32)
+            .u32("by_cell", self.around_by_cell as u32)
             .run(backend)?;
         Ok(())
     }

@@ -7,6 +7,7 @@
 //! function and dimension by quadrature and interpolated in the kernel.
 
 use super::BoundaryModel;
+use crate::neighbors::CellStructure;
 use adasph_runtime::sph_kernel::{grad_w_of, w_of};
 use adasph_runtime::{
     Backend, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SVec, SphKernelKind, kernel,
@@ -342,7 +343,12 @@ impl BoundaryModel for SdfBoundary {
         vec![&sdf_boundary_terms, &sdf_keep_out]
     }
 
-    fn update(&mut self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<(), RuntimeError> {
+    fn update(
+        &mut self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        _fluid_cells: Option<&CellStructure>,
+    ) -> Result<(), RuntimeError> {
         KernelLaunch::new(&sdf_boundary_terms, fluid)
             .buffer("lambda_table", self.lambda)
             .buffer("area_table", self.area)

@@ -150,6 +150,27 @@ impl CellGrid {
         })
     }
 
+    /// Whether a kernel given the parameters of `self` and of `other` (`origin`,
+    /// `cell_extent`, `grid_max`, `period`) in `f32` (`in_f32`) or `f64` puts every point
+    /// in the same cell: the two grids are one on the device. Supports summed in f32 differ
+    /// from the f64 values a scene gives in the last digits, which f32 does not see.
+    pub fn same_on_device(&self, other: &CellGrid, in_f32: bool) -> bool {
+        let same = |a: &[f64; 3], b: &[f64; 3]| {
+            (0..3).all(|k| {
+                if in_f32 {
+                    a[k] as f32 == b[k] as f32
+                } else {
+                    a[k] == b[k]
+                }
+            })
+        };
+        self.dim == other.dim
+            && same(&self.origin, &other.origin)
+            && same(&self.cell_extent, &other.cell_extent)
+            && same(&self.grid_max, &other.grid_max)
+            && same(&self.period, &other.period)
+    }
+
     /// Bits of the Morton key in use.
     pub fn key_bits(&self) -> u32 {
         bits_per_axis(self.dim) * self.dim

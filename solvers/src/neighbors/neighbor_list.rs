@@ -168,12 +168,25 @@ pub(crate) fn around_cells(
     query: Option<&ParticleSet>,
     around: &mut Scratch,
 ) -> Result<adasph_runtime::BufferId, RuntimeError> {
+    match query {
+        Some(q) => around_points(backend, cells, q, None, around),
+        None => around_points(backend, cells, set, Some(cells), around),
+    }
+}
+
+/// Fill `around` for the occupied cells of `by_cells` (a structure of `points` in the same
+/// grid as `cells`: all particles of a cell share its cells around), or with `by_cells`
+/// `None` for every particle of `points`, looked up in `cells`. Returns the buffer.
+pub(crate) fn around_points(
+    backend: &mut dyn Backend,
+    cells: &CellStructure,
+    points: &ParticleSet,
+    by_cells: Option<&CellStructure>,
+    around: &mut Scratch,
+) -> Result<adasph_runtime::BufferId, RuntimeError> {
     let grid = cells.grid().expect("the cell structure was built");
     let stride = if grid.dim == 2 { 9 } else { 27 };
-    let (points, count) = match query {
-        Some(q) => (q, q.len()),
-        None => (set, cells.cells()),
-    };
+    let count = by_cells.map_or(points.len(), CellStructure::cells);
     let x = points.buffer("x").ok_or_else(|| RuntimeError::NoSuchField {
         set: points.name().to_string(),
         field: "x".to_string(),
@@ -185,7 +198,7 @@ pub(crate) fn around_cells(
     KernelLaunch::new(&neighbor_cells, points)
         .count(count)
         .buffer("x", x)
-        .buffer("cell_begin", cells.cell_begin.get())
+        .buffer("cell_begin", by_cells.unwrap_or(cells).cell_begin.get())
         .buffer("cell_key", cells.cell_key.get())
         .buffer("cell_hash_sorted", cells.cell_hash_sorted())
         .buffer("cell_by_hash", cells.cell_by_hash.get())
@@ -196,7 +209,7 @@ pub(crate) fn around_cells(
         .u32("wrap", grid.wrap_mask())
         .u32("shift", cells.hash_shift())
         .u32("cells", cells.cells() as u32)
-        .u32("by_cell", query.is_none() as u32)
+        .u32("by_cell", by_cells.is_some() as u32)
         .buffer("around", id)
         .run(backend)?;
     Ok(id)

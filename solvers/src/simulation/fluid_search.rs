@@ -42,6 +42,14 @@ impl FluidSearch {
         }
     }
 
+    /// The cell structure of a single-level search (the particles in its order).
+    pub fn single_level_cells(&self) -> Option<&CellStructure> {
+        match self {
+            FluidSearch::Single(s) => Some(s.cells()),
+            FluidSearch::MultiLevel(_) => None,
+        }
+    }
+
     /// Levels in use and hash collisions of the last build (the stats.csv columns).
     pub fn levels_and_collisions(
         &self,

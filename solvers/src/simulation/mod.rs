@@ -203,7 +203,15 @@ impl Simulation {
         b.set_sdf(&sdf)?;
         let friction = scene.viscosity.walls == WallFriction::NoSlip;
         let shape_velocity = |k: usize| scene.boundary.velocities.get(k).copied().unwrap_or([0.0; 3]);
+        // The search grid reaches beyond the domain (escaping particles keep exact
+        // neighbours), except along a periodic axis, whose cells tile the period. The search
+        // sets the fluid's `period` parameter on every update, before any pair kernel runs.
+        // Particle walls build their cells over the same bounds.
+        let margin = 4.0 * h;
+        let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
+        let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
         let wall_options = WallOptions {
+            fluid_grid: Some((lo, hi)),
             periodic: scene.periodic,
             friction,
             // The SDF scene lists the analytic shapes in order, then the meshes' grids.
@@ -351,12 +359,6 @@ impl Simulation {
                 fluid.fill(b, name, adasph_runtime::ParamValue::Real(value))?;
             }
         }
-        // The search grid reaches beyond the domain (escaping particles keep exact
-        // neighbours), except along a periodic axis, whose cells tile the period. The search
-        // sets the fluid's `period` parameter on every update, before any pair kernel runs.
-        let margin = 4.0 * h;
-        let lo = std::array::from_fn(|k| scene.domain.min[k] - if scene.periodic[k] { 0.0 } else { margin });
-        let hi = std::array::from_fn(|k| scene.domain.max[k] + if scene.periodic[k] { 0.0 } else { margin });
         // A graded start, and any start against SDF walls, is relaxed at rest first: the SDF
         // wall integral lambda(d) is the continuous one while the fluid's own sum is a lattice
         // sum, so a block tiling a box from its walls starts 2 to 6 % compressed along them.
@@ -499,7 +501,8 @@ impl Simulation {
         let rho0 = self.scene.rest_density;
         let n = self.fluid.len();
         let nb = self.search.update(self.backend.as_mut(), &mut self.fluid)?;
-        self.boundary.update(self.backend.as_mut(), &self.fluid)?;
+        self.boundary
+            .update(self.backend.as_mut(), &self.fluid, self.search.single_level_cells())?;
         KernelLaunch::new(&fluid_density, &self.fluid)
             .neighbors(None, nb)
             .run(self.backend.as_mut())?;
@@ -632,7 +635,8 @@ impl Simulation {
             Some(a) if !self.settling => {
                 // The wall terms at the advanced positions: a split's blend starts from the
                 // density summed there (adaptivity/blending.rs `start_split_blend`).
-                self.boundary.update(b, &self.fluid)?;
+                // (Not in the search's order any more: adaptivity runs the multi-level search.)
+                self.boundary.update(b, &self.fluid, None)?;
                 a.adapt(b, &mut self.fluid, nb)?
             }
             _ => AdaptStats {
