@@ -8,8 +8,8 @@ use crate::neighbors::cell_structure::Scratch;
 use crate::neighbors::neighbor_list::{around_cells, around_points};
 use crate::neighbors::{CellGrid, CellStructure, NeighborList};
 use adasph_runtime::{
-    Backend, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError, SdfPrimitive,
-    TriangleMesh, func, kernel,
+    Backend, BufferId, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, ParticleSet, RuntimeError,
+    SdfPrimitive, TriangleMesh, func, kernel,
 };
 
 /// Psi_b = rho0 V_b with Akinci's V_b = 1 / sum_k W(x_b - x_k, h_bk) over the boundary's own
@@ -378,12 +378,7 @@ impl ParticleBoundary {
                 .run(backend)?;
         }
         // The rows of `around` are those of the last update (per fluid cell or particle).
-        let placeholder = self.placeholder.ensure(backend, ElemType::U32, 1)?;
-        let (run_start, run_rank) = if self.around_by_cell {
-            (fluid_cells.run_start.get(), fluid_cells.run_rank.get())
-        } else {
-            (placeholder, placeholder)
-        };
+        let (run_start, run_rank) = self.run_arrays(backend, self.around_by_cell.then_some(fluid_cells))?;
         KernelLaunch::new(&particle_boundary_friction, fluid)
             .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
             .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
@@ -408,6 +403,22 @@ impl ParticleBoundary {
     /// cells were in the boundary's grid) rather than per fluid particle.
     pub fn around_by_cell(&self) -> bool {
         self.around_by_cell
+    }
+
+    /// The run arrays `around_row` reads: those of the fluid cells `by_cells` when `around`
+    /// has a row per fluid cell, else one-element placeholders.
+    fn run_arrays(
+        &mut self,
+        backend: &mut dyn Backend,
+        by_cells: Option<&CellStructure>,
+    ) -> Result<(BufferId, BufferId), RuntimeError> {
+        match by_cells {
+            Some(c) => Ok((c.run_start.get(), c.run_rank.get())),
+            None => {
+                let placeholder = self.placeholder.ensure(backend, ElemType::U32, 1)?;
+                Ok((placeholder, placeholder))
+            }
+        }
     }
 
     /// The boundary particles (fields x, h, psi).
@@ -469,9 +480,7 @@ impl BoundaryModel for ParticleBoundary {
         });
         let around = around_points(backend, &self.cells, fluid, shared, &mut self.around)?;
         self.around_by_cell = shared.is_some();
-        let placeholder = self.placeholder.ensure(backend, ElemType::U32, 1)?;
-        let (run_start, run_rank) =
-            shared.map_or((placeholder, placeholder), |c| (c.run_start.get(), c.run_rank.get()));
+        let (run_start, run_rank) = self.run_arrays(backend, shared)?;
         KernelLaunch::new(&particle_boundary_terms, fluid)
             .buffer("boundary_x", self.set.buffer("x").ok_or_else(|| missing("x"))?)
             .buffer("boundary_h", self.set.buffer("h").ok_or_else(|| missing("h"))?)
