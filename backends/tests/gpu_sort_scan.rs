@@ -98,7 +98,11 @@ fn gpu_sort_special_orders() {
         ((0..n).collect(), 32, "sorted"),
         ((0..n).rev().collect(), 32, "reversed"),
         (vec![17; n as usize], 32, "all equal"),
-        ((0..n).map(|i| (i * 2_654_435_761) >> 11).collect(), 21, "hashed 21-bit"),
+        (
+            (0..n).map(|i| i.wrapping_mul(2_654_435_761) >> 11).collect(),
+            21,
+            "hashed 21-bit",
+        ),
         ((0..n).map(|i| i % 3).collect(), 2, "2-bit keys"),
         ((0..n).map(|i| i % 2).collect(), 1, "1-bit keys"),
         ((0..n).map(|i| i.wrapping_mul(0x9e37_79b9)).collect(), 32, "full range"),

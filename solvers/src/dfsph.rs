@@ -12,20 +12,20 @@ use adasph_runtime::kernel;
 /// gradient g_b): alpha_i = 1 / ((g_f + beta g_b) . (g_f + g_b) + sum_j m_i m_j |grad W_ij|^2),
 /// g_f = sum_j m_j grad W_ij; 0 for a particle without neighbours.
 ///
-/// Positions stay put until the step's end, so it also keeps grad W_ij per pair for the
-/// solver iterations (`grad_w_ij`; SPlisHSPlasH precomputes V_j grad W_ij the same way) and
-/// counts the neighbours well inside the support for the divergence solve.
+/// It reads grad W_ij per pair from the density pass (`fluid_density_gradients`), as do the
+/// solver iterations, and counts the neighbours well inside the support for the divergence
+/// solve.
 #[kernel]
 pub fn dfsph_factor(
     x: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
     boundary_gradient: Field<Vec>,
+    grad_w_ij: Pair<Vec>,
     beta: Param<Real>,
     period: Param<Vec>,
     alpha: Out<Real>,
     close_neighbors: Out<u32>,
-    grad_w_ij: PairOut<Vec>,
 ) {
     let mut gf = vec_zero();
     let mut squares = 0.0;
@@ -33,9 +33,7 @@ pub fn dfsph_factor(
     for j in neighbors() {
         let r = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
-        let grad = grad_w(r, hij);
-        grad_w_ij[j] = grad;
-        let g = m[j] * grad;
+        let g = m[j] * grad_w_ij[j];
         gf += g;
         squares += m[i] / m[j] * dot(g, g);
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many

@@ -21,6 +21,30 @@ pub fn fluid_density(
     rho[i] = sum;
 }
 
+/// `fluid_density` that also keeps grad W_ij per pair of the list. Positions and supports
+/// stay put from the neighbour search to the position update, so the step's later pair
+/// loops (the DFSPH factor and solves, the Laplacian viscosity) read the gradients instead
+/// of evaluating the kernel again (SPlisHSPlasH keeps V_j grad W_ij per pair the same way).
+#[kernel]
+pub fn fluid_density_gradients(
+    x: Field<Vec>,
+    m: Field<Real>,
+    h: Field<Real>,
+    boundary_density: Field<Real>,
+    period: Param<Vec>,
+    rho: Out<Real>,
+    grad_w_ij: PairOut<Vec>,
+) {
+    let mut sum = boundary_density[i];
+    for j in neighbors() {
+        let r = min_image(x[i] - x[j], period);
+        let hij = 0.5 * (h[i] + h[j]);
+        sum += m[j] * w(r, hij);
+        grad_w_ij[j] = grad_w(r, hij);
+    }
+    rho[i] = sum;
+}
+
 /// a_i = g: the start of the non-pressure accelerations.
 #[kernel]
 pub fn gravity(g: Param<Vec>, a: Out<Vec>) {
@@ -90,6 +114,7 @@ pub fn laplacian_viscosity(
     m: Field<Real>,
     h: Field<Real>,
     rho: Field<Real>,
+    grad_w_ij: Pair<Vec>,
     nu: Param<Real>,
     period: Param<Vec>,
     a: InOut<Vec>,
@@ -98,7 +123,7 @@ pub fn laplacian_viscosity(
     for j in neighbors() {
         let xij = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
-        let grad = grad_w(xij, hij);
+        let grad = grad_w_ij[j];
         let factor = nu * (1.0 / rho[i] + 1.0 / rho[j]) * dot(xij, grad) / (dot(xij, xij) + 0.0025 * hij * hij);
         acc += m[j] * factor * (v[i] - v[j]);
     }

@@ -21,6 +21,7 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
     all.extend_from_slice(neighbors::NeighborSearch::KERNELS);
     all.extend_from_slice(&[
         &fluid::fluid_density,
+        &fluid::fluid_density_gradients,
         &fluid::gravity,
         &fluid::xsph_viscosity,
         &fluid::artificial_viscosity,

@@ -242,6 +242,8 @@ fn brute_force(p: &Particles) -> Vec<Vec<u32>> {
 fn neighbor_pass_launch(
     backend: &mut dyn Backend,
     set: &ParticleSet,
+    grid: &CellGrid,
+    uniform_support: f64,
     tables: [BufferId; 4],
     cells: usize,
     width: u32,
@@ -263,6 +265,11 @@ fn neighbor_pass_launch(
         .u32("cells", cells as u32)
         .u32("width", width)
         .u32("write_list", offsets_and_list.is_some() as u32)
+        .vec("origin", grid.origin)
+        .vec("cell_size", grid.cell_extent)
+        .vec("grid_max", grid.grid_max)
+        .real("reach_squared", (grid.cell_size * 1.0001).powi(2))
+        .real("uniform_support", uniform_support)
         .buffer("count", count)
         .buffer("list", list)
         .run(backend)
@@ -482,7 +489,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     let count = alloc_u32(backend, n);
     let width = 256u32;
     let rows = alloc_u32(backend, n * width as usize);
-    neighbor_pass_launch(backend, &set, tables, cells, width, count, rows, None);
+    neighbor_pass_launch(backend, &set, &grid, 0.0, tables, cells, width, count, rows, None);
     let counts = download_u32(backend, count)[..n].to_vec();
     out.ints("neighbor_pass.count (candidate pass)", &counts);
     let most = KernelLaunch::new(&max_count, &set)
@@ -506,7 +513,18 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         .run(backend)
         .unwrap();
     let list = alloc_u32(backend, pairs);
-    neighbor_pass_launch(backend, &set, tables, cells, 0, count, rows, Some((offsets, list)));
+    neighbor_pass_launch(
+        backend,
+        &set,
+        &grid,
+        0.0,
+        tables,
+        cells,
+        0,
+        count,
+        rows,
+        Some((offsets, list)),
+    );
     let offs = download_u32(backend, offsets)[..n + 1].to_vec();
     let lst = download_u32(backend, list)[..pairs].to_vec();
     assert_eq!(
@@ -520,7 +538,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         "{sel}: compacted rows and the list pass agree"
     );
     let narrow = 4u32;
-    neighbor_pass_launch(backend, &set, tables, cells, narrow, count, rows, None);
+    neighbor_pass_launch(backend, &set, &grid, 0.0, tables, cells, narrow, count, rows, None);
     assert_eq!(
         download_u32(backend, count)[..n],
         counts[..],
@@ -544,6 +562,26 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         let mut got = lst[offs[i] as usize..offs[i + 1] as usize].to_vec();
         got.sort();
         assert_eq!(&got, want, "{sel} {dim}-D: neighbours of sorted particle {i}");
+    }
+
+    // Every support alike (the smallest, exact on the binary grid): the pass that skips
+    // forming h_ij finds the brute-force neighbours of that support.
+    let h_u = sp.h.iter().copied().fold(f64::INFINITY, f64::min);
+    set.fill(backend, "h", ParamValue::Real(h_u)).unwrap();
+    neighbor_pass_launch(backend, &set, &grid, h_u, tables, cells, width, count, rows, None);
+    let uniform_counts = download_u32(backend, count);
+    let uniform_rows = download_u32(backend, rows);
+    let brute_uniform = brute_force(&Particles {
+        h: vec![h_u; n],
+        ..sp.clone()
+    });
+    for (i, want) in brute_uniform.iter().enumerate() {
+        let mut got = uniform_rows[i * width as usize..][..uniform_counts[i] as usize].to_vec();
+        got.sort();
+        assert_eq!(
+            &got, want,
+            "{sel} {dim}-D: neighbours of sorted particle {i}, uniform support"
+        );
     }
     eprintln!(
         "cell_structure_kernels {sel} {dim}-D: {n} particles, {cells} cells, {table_size} buckets, {pairs} pairs, \

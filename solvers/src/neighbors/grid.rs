@@ -61,6 +61,13 @@ pub fn max_support(h: Field<Real>) -> Real {
     h[i]
 }
 
+/// The smallest support radius: with the largest it fixes the levels of the multi-level
+/// search, and `NeighborList::build` tests whether every support is the same.
+#[kernel(reduce = min)]
+pub fn smallest_support(h: Field<Real>) -> Real {
+    h[i]
+}
+
 /// Bits per axis of the Morton key: 3 x 10 = 30 bits in 3-D, 2 x 16 = 32 bits in 2-D.
 pub fn bits_per_axis(dim: u32) -> u32 {
     if dim == 2 { 16 } else { 10 }

@@ -50,6 +50,7 @@ impl NeighborSearch {
     /// Every kernel the neighbour search launches.
     pub const KERNELS: &'static [&'static KernelMeta] = &[
         &grid::max_support,
+        &grid::smallest_support,
         &grid::cell_keys,
         &cell_structure::mark_runs,
         &cell_structure::write_cells,

@@ -8,8 +8,8 @@
 //! offset, particles by sorted index) is the same on every backend and in either path.
 
 use super::cell_structure::{CellStructure, EMPTY_BUCKET, Scratch, cell_hash};
-use super::grid::{cell_coordinate, morton_key};
-use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleSet, RuntimeError, kernel};
+use super::grid::{cell_coordinate, max_support, morton_key, smallest_support};
+use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleSet, RuntimeError, func, kernel};
 
 /// For each query point q, the occupied cells around its cell: `around[3^d q + k]` is the
 /// cell at offset k (x fastest, offsets -1, 0, 1), or `cells` where that cell is empty or
@@ -80,10 +80,41 @@ pub fn neighbor_cells(
     }
 }
 
+/// The distance from `p` to the lower (`above == 0`) or upper face of its own cell along
+/// `axis`, 0 where negative. The boundary cells hold the clamped particles outside the grid
+/// (`cell_coordinate`): a point beyond the grid is farther from the cells across its faces
+/// than these distances, so a cell they rule out holds no neighbour either.
+#[func]
+pub fn face_gap(p: Vec, origin: Vec, cell_size: Vec, grid_max: Vec, axis: u32, above: u32) -> Real {
+    let c = to_real(cell_coordinate(p, origin, cell_size, grid_max, axis));
+    let lower = component(origin, axis) + c * component(cell_size, axis);
+    let mut gap = component(p, axis) - lower;
+    if above == 1u32 {
+        gap = lower + component(cell_size, axis) - component(p, axis);
+    }
+    max(gap, 0.0)
+}
+
+/// The squared gap for the cell at offset `o` (0, 1, 2 for -1, 0, +1) along one axis.
+#[func]
+pub fn offset_gap_squared(o: u32, below: Real, above: Real) -> Real {
+    let mut g = 0.0;
+    if o == 0u32 {
+        g = below;
+    }
+    if o == 2u32 {
+        g = above;
+    }
+    g * g
+}
+
 /// One candidate pass over the cells around each particle's cell (particle i is in cell
 /// `run_rank[i] + run_start[i] - 1`): counts its neighbours into `count` and writes them to
 /// `list`: from `offsets[i]` on when `write_list == 1`, else the first `width` of them to the
 /// row `i width ..` (a count over `width` tells the host that the rows do not suffice).
+/// A cell whose box is at least `reach` (>= every h_ij) away from x_i is skipped: a fifth
+/// of the 27 cells of a particle in 3-D, on average. Where every particle has the same
+/// support (`uniform_support` > 0, the value), h_ij is that value and not formed per pair.
 #[kernel]
 pub fn neighbor_pass(
     x: Field<Vec>,
@@ -98,6 +129,11 @@ pub fn neighbor_pass(
     cells: Param<u32>,
     width: Param<u32>,
     write_list: Param<u32>,
+    origin: Param<Vec>,
+    cell_size: Param<Vec>,
+    grid_max: Param<Vec>,
+    reach_squared: Param<Real>,
+    uniform_support: Param<Real>,
     period: Param<Vec>,
     count: Out<u32>,
     list: Scatter<u32>,
@@ -108,20 +144,48 @@ pub fn neighbor_pass(
     if write_list == 1 {
         base = offsets[i];
     }
+    let xi = x[i];
+    let hi = h[i];
+    let below_x = face_gap(xi, origin, cell_size, grid_max, 0u32, 0u32);
+    let above_x = face_gap(xi, origin, cell_size, grid_max, 0u32, 1u32);
+    let below_y = face_gap(xi, origin, cell_size, grid_max, 1u32, 0u32);
+    let above_y = face_gap(xi, origin, cell_size, grid_max, 1u32, 1u32);
+    let below_z = face_gap(xi, origin, cell_size, grid_max, 2u32, 0u32);
+    let above_z = face_gap(xi, origin, cell_size, grid_max, 2u32, 1u32);
     let mut found = 0u32;
     for c in 0..stride {
         let cell = around[row + c];
         if cell == cells {
             continue;
         }
-        for j in cell_begin[cell]..cell_begin[cell + 1] {
-            let r = min_image(x[i] - target_x[j], period);
-            let hij = 0.5 * (h[i] + target_h[j]);
-            if dot(r, r) < hij * hij {
-                if write_list == 1 || found < width {
-                    list[base + found] = j;
+        let gap = offset_gap_squared(c % 3u32, below_x, above_x)
+            + offset_gap_squared((c / 3u32) % 3u32, below_y, above_y)
+            + offset_gap_squared(select(DIM == 2, 1u32, c / 9u32), below_z, above_z);
+        if gap >= reach_squared {
+            continue;
+        }
+        if uniform_support > 0.0 {
+            // 0.5 (h + h) == h exactly: the same test as below.
+            let h2 = uniform_support * uniform_support;
+            for j in cell_begin[cell]..cell_begin[cell + 1] {
+                let r = min_image(xi - target_x[j], period);
+                if dot(r, r) < h2 {
+                    if write_list == 1 || found < width {
+                        list[base + found] = j;
+                    }
+                    found += 1;
                 }
-                found += 1;
+            }
+        } else {
+            for j in cell_begin[cell]..cell_begin[cell + 1] {
+                let r = min_image(xi - target_x[j], period);
+                let hij = 0.5 * (hi + target_h[j]);
+                if dot(r, r) < hij * hij {
+                    if write_list == 1 || found < width {
+                        list[base + found] = j;
+                    }
+                    found += 1;
+                }
             }
         }
     }
@@ -278,6 +342,21 @@ impl NeighborList {
         } else {
             self.dummy_rows.ensure(backend, ElemType::U32, 1)?
         };
+        let grid = cells.grid().expect("checked above");
+        // Every h_ij is at most the cell size; the margin covers the f32 rounding of the
+        // cell faces (a relative 1e-6 of the coordinates).
+        let reach_squared = (grid.cell_size * (1.0 + 1e-4)).powi(2);
+        let mut support = |kernel| {
+            KernelLaunch::new(kernel, set)
+                .run(backend)
+                .map(|r| r.as_real().unwrap_or(f64::NAN))
+        };
+        let (smallest, largest) = (support(&smallest_support)?, support(&max_support)?);
+        let uniform_support = if smallest == largest && smallest > 0.0 {
+            smallest
+        } else {
+            0.0
+        };
         let launch = |write: bool, offsets, list| {
             KernelLaunch::new(&neighbor_pass, set)
                 .buffer("target_x", x)
@@ -290,6 +369,11 @@ impl NeighborList {
                 .u32("cells", cells.cells() as u32)
                 .u32("width", width as u32)
                 .u32("write_list", write as u32)
+                .vec("origin", grid.origin)
+                .vec("cell_size", grid.cell_extent)
+                .vec("grid_max", grid.grid_max)
+                .real("reach_squared", reach_squared)
+                .real("uniform_support", uniform_support)
                 .buffer("count", counts)
                 .buffer("list", list)
         };

@@ -12,6 +12,7 @@ use crate::adaptivity::graded_sampling::{graded_sampling, open_to_air};
 use crate::adaptivity::{AdaptStats, Adaptivity, AdaptivityError, SurfaceDistanceSizing};
 use crate::boundary::{BoundaryModel, ParticleBoundary, SdfBoundary, WallOptions};
 use crate::fluid::*;
+use crate::neighbors::cell_structure::Scratch;
 use crate::neighbors::{NeighborError, NeighborSearch};
 use adasph_runtime::output::Checkpoint;
 use adasph_runtime::scene::{BoundaryMethod, InitialSampling, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
@@ -116,7 +117,6 @@ fn viscosity_kernel(kind: ViscosityKind) -> Option<&'static KernelMeta> {
 
 /// The kernels every fluid runs.
 const CORE_KERNELS: &[&KernelMeta] = &[
-    &fluid_density,
     &gravity,
     &advance_velocity,
     &advance_position,
@@ -127,6 +127,11 @@ const CORE_KERNELS: &[&KernelMeta] = &[
     &compression_max,
     &escaped_count,
 ];
+
+/// The kernels every fluid runs, with its density kernel.
+fn core_kernels(density: &'static KernelMeta) -> Vec<&'static KernelMeta> {
+    std::iter::once(density).chain(CORE_KERNELS.iter().copied()).collect()
+}
 
 /// The kernels of a scene with periodic axes.
 const PERIODIC_KERNELS: &[&KernelMeta] = &[&wrap_positions];
@@ -168,6 +173,10 @@ pub struct Simulation {
     boundary: Box<dyn BoundaryModel>,
     solver: Box<dyn PressureSolver>,
     viscosity: Option<&'static KernelMeta>,
+    /// `fluid_density`, or `fluid_density_gradients` where a module reads grad W_ij per pair
+    /// (`pair_gradients` holds them).
+    density_kernel: &'static KernelMeta,
+    pair_gradients: Option<Scratch>,
     adaptivity: Option<Adaptivity>,
     /// The uniform particle mass, for the min/max mass columns without adaptivity.
     particle_mass: f64,
@@ -276,6 +285,12 @@ impl Simulation {
             SolverKind::Iisph => Box::new(Iisph::from_spec(s)),
         };
         let viscosity = viscosity_kernel(scene.viscosity.kind);
+        let pair_gradients =
+            (solver.reads_pair_gradients() || scene.viscosity.kind == ViscosityKind::Laplacian).then(Scratch::default);
+        let density_kernel: &'static KernelMeta = match pair_gradients {
+            Some(_) => &fluid_density_gradients,
+            None => &fluid_density,
+        };
 
         let mut plan = FieldPlan::new("fluid");
         for (name, ty) in [
@@ -286,7 +301,7 @@ impl Simulation {
         ] {
             plan.initialise(name, ty)?;
         }
-        plan.add_module("core", CORE_KERNELS)?;
+        plan.add_module("core", &core_kernels(density_kernel))?;
         plan.add_module(&format!("boundary ({})", boundary.name()), &boundary.fluid_kernels())?;
         plan.add_module(solver.name(), &solver.kernels())?;
         if let Some(k) = viscosity {
@@ -377,6 +392,8 @@ impl Simulation {
             boundary,
             solver,
             viscosity,
+            density_kernel,
+            pair_gradients,
             adaptivity,
             particle_mass: mass,
             support_mass_density,
@@ -451,7 +468,7 @@ impl Simulation {
                     FluidSearch::MultiLevel(_) => crate::neighbors::MultiLevelSearch::KERNELS.to_vec(),
                 },
             ),
-            ("core".to_string(), CORE_KERNELS.to_vec()),
+            ("core".to_string(), core_kernels(self.density_kernel)),
             (
                 format!("boundary ({})", self.boundary.name()),
                 self.boundary.fluid_kernels(),
@@ -503,9 +520,18 @@ impl Simulation {
         let nb = self.search.update(self.backend.as_mut(), &mut self.fluid)?;
         self.boundary
             .update(self.backend.as_mut(), &self.fluid, self.search.single_level_cells())?;
-        KernelLaunch::new(&fluid_density, &self.fluid)
-            .neighbors(None, nb)
-            .run(self.backend.as_mut())?;
+        let grad_w_ij = match &mut self.pair_gradients {
+            Some(scratch) => {
+                let pairs = self.backend.buffer_len(nb.list)?;
+                Some(scratch.ensure(self.backend.as_mut(), ElemType::Vec, pairs)?)
+            }
+            None => None,
+        };
+        let mut density = KernelLaunch::new(self.density_kernel, &self.fluid).neighbors(None, nb);
+        if let Some(g) = grad_w_ij {
+            density = density.buffer("grad_w_ij", g);
+        }
+        density.run(self.backend.as_mut())?;
         if let Some(a) = &self.adaptivity {
             a.blend_density(self.backend.as_mut(), &self.fluid)?;
         }
@@ -523,6 +549,7 @@ impl Simulation {
             dt_previous: self.dt_previous,
             density_error_percent,
             support_mass_density: self.support_mass_density,
+            grad_w_ij,
         };
         let divergence = self.solver.prepare(&mut ctx)?;
 
@@ -585,7 +612,10 @@ impl Simulation {
                 ViscosityKind::Artificial => l
                     .real("alpha", self.scene.viscosity.coefficient)
                     .real("speed_of_sound", self.speed_of_sound),
-                _ => l.real("nu", self.scene.viscosity.coefficient),
+                ViscosityKind::Laplacian => l
+                    .real("nu", self.scene.viscosity.coefficient)
+                    .buffer("grad_w_ij", grad_w_ij.expect("kept for the Laplacian viscosity")),
+                ViscosityKind::None => l,
             };
             l.run(b)?;
         }
@@ -612,6 +642,7 @@ impl Simulation {
             dt_previous: self.dt_previous,
             density_error_percent,
             support_mass_density: self.support_mass_density,
+            grad_w_ij,
         };
         let pressure = self.solver.pressure_step(&mut ctx)?;
         let b = self.backend.as_mut();

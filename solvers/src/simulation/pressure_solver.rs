@@ -3,12 +3,9 @@
 
 use crate::dfsph::*;
 use crate::fluid::advance_velocity;
-use crate::neighbors::cell_structure::Scratch;
 use crate::wcsph::{pressure_acceleration, tait_pressure};
 use adasph_runtime::scene::SolverSpec;
-use adasph_runtime::{
-    Backend, BufferId, ElemType, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError,
-};
+use adasph_runtime::{Backend, BufferId, KernelLaunch, KernelMeta, NeighborBuffers, ParticleSet, RuntimeError};
 
 /// What a solver sees of the step.
 pub struct StepContext<'a> {
@@ -25,6 +22,19 @@ pub struct StepContext<'a> {
     pub density_error_percent: f64,
     /// m / h^d of a rest lattice (`own_pressure_weight`).
     pub support_mass_density: f64,
+    /// grad W_ij per pair of `neighbors` (`fluid_density_gradients`), where the step keeps
+    /// them (`PressureSolver::reads_pair_gradients`).
+    pub grad_w_ij: Option<BufferId>,
+}
+
+impl StepContext<'_> {
+    /// The step's pair gradients; an error names them if the step keeps none.
+    pub fn pair_gradients(&self) -> Result<BufferId, RuntimeError> {
+        self.grad_w_ij.ok_or_else(|| RuntimeError::NoSuchField {
+            set: self.fluid.name().to_string(),
+            field: "grad_w_ij (per pair)".to_string(),
+        })
+    }
 }
 
 /// Iterations and the final error of a solve.
@@ -42,6 +52,10 @@ pub trait PressureSolver: Send {
     /// the divergence solve). `dt` is still the previous step's.
     fn prepare(&mut self, _ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
         Ok(SolveReport::default())
+    }
+    /// Whether its kernels read the step's grad W_ij per pair (`StepContext::grad_w_ij`).
+    fn reads_pair_gradients(&self) -> bool {
+        false
     }
     /// The wall pressure factor beta of its pressure terms.
     fn wall_pressure_factor(&self) -> f64 {
@@ -117,8 +131,6 @@ pub struct Dfsph {
     /// The dt each solve last ran with: warm starts rescale to the current dt.
     pub density_dt: f64,
     pub divergence_dt: f64,
-    /// grad W_ij per pair of the fluid's neighbour list, written by the factor each step.
-    grad_w_ij: Scratch,
 }
 
 impl Dfsph {
@@ -134,13 +146,12 @@ impl Dfsph {
             divergence_min_iterations: s.divergence_min_iterations,
             max_iterations: s.max_iterations,
             warm_start: s.warm_start,
-            grad_w_ij: Scratch::default(),
         }
     }
 
     fn update_velocity(&self, ctx: &mut StepContext<'_>) -> Result<(), RuntimeError> {
         KernelLaunch::new(&pressure_velocity_update, ctx.fluid)
-            .buffer("grad_w_ij", self.grad_w_ij.get())
+            .buffer("grad_w_ij", ctx.pair_gradients()?)
             .real("beta", ctx.beta)
             .real("dt", ctx.dt)
             .neighbors(None, ctx.neighbors)
@@ -176,7 +187,7 @@ impl Dfsph {
     /// increment that would remove it.
     fn measure(&self, ctx: &mut StepContext<'_>, solve: &Solve) -> Result<(), RuntimeError> {
         let mut launch = KernelLaunch::new(solve.kernel, ctx.fluid)
-            .buffer("grad_w_ij", self.grad_w_ij.get())
+            .buffer("grad_w_ij", ctx.pair_gradients()?)
             .real("rho0", ctx.rest_density)
             .real("dt", ctx.dt)
             .real("support_mass_density", ctx.support_mass_density)
@@ -294,11 +305,13 @@ impl PressureSolver for Dfsph {
         }
     }
 
+    fn reads_pair_gradients(&self) -> bool {
+        true
+    }
+
     fn prepare(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
-        let pairs = ctx.backend.buffer_len(ctx.neighbors.list)?;
-        let grad_w_ij = self.grad_w_ij.ensure(&mut *ctx.backend, ElemType::Vec, pairs)?;
         KernelLaunch::new(&dfsph_factor, ctx.fluid)
-            .buffer("grad_w_ij", grad_w_ij)
+            .buffer("grad_w_ij", ctx.pair_gradients()?)
             .real("beta", ctx.beta)
             .neighbors(None, ctx.neighbors)
             .run(&mut *ctx.backend)?;

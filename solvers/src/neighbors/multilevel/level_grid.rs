@@ -10,12 +10,6 @@ use adasph_runtime::{func, kernel};
 /// support an adaptive scene uses; beyond it the finest cells grow (still exact, slower).
 pub const MAX_LEVELS: u32 = 8;
 
-/// The smallest support radius: with the largest it fixes the levels.
-#[kernel(reduce = min)]
-pub fn smallest_support(h: Field<Real>) -> Real {
-    h[i]
-}
-
 /// The level of each particle: the first whose cells cover its support, c_l >= h_i (WK19:
 /// each particle searches the cells of its own resolution), the coarsest if none does.
 #[kernel]

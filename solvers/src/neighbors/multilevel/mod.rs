@@ -17,7 +17,7 @@ pub use level_grid::{LevelGrid, MAX_LEVELS};
 
 use super::NeighborError;
 use super::cell_structure::{CellStructure, EMPTY_BUCKET, Scratch, write_buckets};
-use super::grid::{cell_keys, max_support};
+use super::grid::{cell_keys, max_support, smallest_support};
 use super::neighbor_list::max_count;
 use adasph_runtime::{
     Backend, BufferId, ElemType, KernelLaunch, KernelMeta, NeighborBuffers, PERIOD_PARAM, ParamValue, ParticleSet,
@@ -27,7 +27,7 @@ use level_cells::{
     colliding_cells, entries_equal, hash_level_cells, level_neighbor_cells, mark_level_runs, own_level_cells,
     write_level_cells,
 };
-use level_grid::{particle_levels, smallest_support};
+use level_grid::particle_levels;
 use pair_passes::{COUNT, EMIT, WRITE, count_total, list_lengths, pair_pass, received_ranges};
 
 /// Figures of the last build. The per-level figures, the collisions and the cells and
