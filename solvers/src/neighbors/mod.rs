@@ -94,14 +94,19 @@ impl NeighborSearch {
         if set.is_empty() {
             return Ok(self.list.build(backend, set, &CellStructure::new())?);
         }
-        let h_max = KernelLaunch::new(&grid::max_support, set)
-            .run(backend)?
-            .as_real()
-            .unwrap_or(f64::NAN);
+        let mut support = |kernel| -> Result<f64, RuntimeError> {
+            Ok(KernelLaunch::new(kernel, set)
+                .run(backend)?
+                .as_real()
+                .unwrap_or(f64::NAN))
+        };
+        let (h_min, h_max) = (support(&grid::smallest_support)?, support(&grid::max_support)?);
         let grid = CellGrid::periodic(self.dim, self.lo, self.hi, h_max, self.periodic)?;
         set.set_param(PERIOD_PARAM, ParamValue::Vec(grid.period));
         self.cells.build(backend, set, grid)?;
-        Ok(self.list.build(backend, set, &self.cells)?)
+        Ok(self
+            .list
+            .build_with_supports(backend, set, &self.cells, (h_min, h_max))?)
     }
 
     pub fn cells(&self) -> &CellStructure {

@@ -315,6 +315,25 @@ impl NeighborList {
         set: &ParticleSet,
         cells: &CellStructure,
     ) -> Result<NeighborBuffers, RuntimeError> {
+        let mut support = |kernel| {
+            KernelLaunch::new(kernel, set)
+                .run(backend)
+                .map(|r| r.as_real().unwrap_or(f64::NAN))
+        };
+        let supports = (support(&smallest_support)?, support(&max_support)?);
+        self.build_with_supports(backend, set, cells, supports)
+    }
+
+    /// [`NeighborList::build`] with the smallest and largest support of `set` given (the
+    /// search reduces the largest for its grid anyway): when they are equal the candidate
+    /// pass forms no h_ij.
+    pub fn build_with_supports(
+        &mut self,
+        backend: &mut dyn Backend,
+        set: &ParticleSet,
+        cells: &CellStructure,
+        (smallest, largest): (f64, f64),
+    ) -> Result<NeighborBuffers, RuntimeError> {
         let n = set.len();
         self.particles = n;
         let counts = self.counts.ensure(backend, ElemType::U32, n)?;
@@ -348,12 +367,6 @@ impl NeighborList {
         // Every h_ij is at most the cell size; the margin covers the f32 rounding of the
         // cell faces (a relative 1e-6 of the coordinates).
         let reach_squared = (grid.cell_size * (1.0 + 1e-4)).powi(2);
-        let mut support = |kernel| {
-            KernelLaunch::new(kernel, set)
-                .run(backend)
-                .map(|r| r.as_real().unwrap_or(f64::NAN))
-        };
-        let (smallest, largest) = (support(&smallest_support)?, support(&max_support)?);
         let uniform_support = if smallest == largest && smallest > 0.0 {
             smallest
         } else {
