@@ -372,6 +372,74 @@ fn splitting_places_children_by_the_pattern() {
     }
 }
 
+/// A particle whose support is above that of its mass and which is no merge candidate (here
+/// the whole lattice's, at 1.6 times, every particle kept) shrinks it by the factor
+/// 1 - 1 / (d `transfer_steps`) per pass down to that of its mass, not at once: a drained
+/// particle that stops draining would otherwise multiply its own term m W(0, h) by 1.6^d in
+/// one pass (in the 3-D double dam break such a particle, then split, sent its children off
+/// at 17 m/s).
+#[test]
+fn a_held_support_shrinks_gradually_to_that_of_its_mass() {
+    for sel in BackendSelector::ALL {
+        let keep = RegionSizing {
+            split_x: 1e9,
+            left_ratio: 1.0,
+            right_ratio: 1.0,
+        };
+        let Some(mut s) = setup(sel, 8, 8, Box::new(keep)) else {
+            continue;
+        };
+        let n = s.fluid.len();
+        s.fluid
+            .upload(s.backend.as_mut(), "h", &HostData::Real(vec![1.6 * s.h; n]))
+            .unwrap();
+        let factor = 1.0 - 1.0 / (2.0 * TRANSFER_STEPS as f64);
+        let mut want = 1.6 * s.h;
+        for pass_number in 0..12 {
+            let st = pass(&mut s);
+            assert_eq!(st.splits + st.merges + st.shares, 0, "{sel}: {st:?}");
+            want = (want * factor).max(s.h);
+            for hk in real(&s.fluid, s.backend.as_mut(), "h") {
+                assert!(
+                    (hk - want).abs() <= 1e-5 * want,
+                    "{sel}: pass {pass_number}: h {hk}, want {want}"
+                );
+            }
+        }
+        assert_eq!(want, s.h, "{sel}: 1.6 x 0.95^10 < 1");
+    }
+}
+
+/// A parent whose support is still above that of its mass places its children by the support
+/// of its mass, h(m_p) o_c: the patterns are optimised for it.
+#[test]
+fn a_parent_with_a_held_support_splits_by_the_support_of_its_mass() {
+    let table = pattern_table(PatternKind::Regular, 2, SphKernelKind::WendlandC4, 2.0).unwrap();
+    for sel in BackendSelector::ALL {
+        let Some(mut s) = left_column_splits(sel) else {
+            continue;
+        };
+        s.fluid
+            .upload(s.backend.as_mut(), "h", &HostData::Real(vec![1.5 * s.h; 30]))
+            .unwrap();
+        let x_before = real(&s.fluid, s.backend.as_mut(), "x");
+        assert_eq!(pass(&mut s).splits, 5, "{sel}");
+        let x = real(&s.fluid, s.backend.as_mut(), "x");
+        let first = 4 * 3 / 2 - 1;
+        for p in (0..30).filter(|&k| x_before[2 * k] < SPACING) {
+            for c in 0..4 {
+                let o = &table.offsets[2 * (first + c)..2 * (first + c) + 2];
+                let want = [x_before[2 * p] + s.h * o[0], x_before[2 * p + 1] + s.h * o[1]];
+                assert!(
+                    (0..s.fluid.len())
+                        .any(|k| (x[2 * k] - want[0]).abs() < 1e-6 && (x[2 * k + 1] - want[1]).abs() < 1e-6),
+                    "{sel}: no child at {want:?}"
+                );
+            }
+        }
+    }
+}
+
 /// rho_i = sum_j m_j W(x_i - x_j, (h_i + h_j) / 2) over every pair, self included: the
 /// brute-force O(n^2) sum.
 fn summed_density(set: &ParticleSet, b: &mut dyn Backend) -> Vec<f64> {

@@ -22,12 +22,21 @@ pub fn support_of_mass(m: Real, support_ref: Real, mass_ref: Real, floor: Real) 
     support_ref * powf(max(m, floor * mass_ref) / mass_ref, 1.0 / to_real(DIM))
 }
 
-/// Each particle's support from its mass (`support_of_mass`). A merge candidate's support
-/// never shrinks: a particle draining into its neighbours keeps the neighbourhood, and with it
-/// the density estimate, that its neighbours see, and its share of their density fades with
-/// its mass alone. Split children take their own support when they are placed (split.rs): the
-/// optimised patterns are optimised for it, and the density jump it makes is blended out
-/// (blending.rs).
+/// Each particle's support from its mass (`support_of_mass`), s_i. A support grows to s_i at
+/// once (the mass only grows by a transfer's portion per pass), but one above s_i shrinks by
+/// at most the factor 1 - `shrink` per pass:
+/// - a merge candidate's support never shrinks: a particle draining into its neighbours keeps
+///   the neighbourhood, and with it the density estimate, that its neighbours see, and its
+///   share of their density fades with its mass alone;
+/// - a drained particle that stops draining (the surface came near, its target fell) would
+///   otherwise snap back to the support of its mass. Its own term m_i W(0, h_i) grows as
+///   h_i^-d: in the 3-D double dam break a particle drained from 8 to 2 finest masses with
+///   its support held at 0.16 summed 1396 instead of 983 kg/m^3 at 0.10, and its children,
+///   blending from that, left at 17 m/s. With `shrink` = 1 / (d `transfer_steps`) that term
+///   changes by about 1 / `transfer_steps` per pass, as much as a transfer moves.
+///
+/// Split children take their own support when they are placed (split.rs): the optimised
+/// patterns are optimised for it, and the density jump it makes is blended out (blending.rs).
 #[kernel]
 pub fn relax_support(
     m: Field<Real>,
@@ -35,10 +44,12 @@ pub fn relax_support(
     support_ref: Param<Real>,
     mass_ref: Param<Real>,
     floor: Param<Real>,
+    shrink: Param<Real>,
     h: InOut<Real>,
 ) {
     let s = support_of_mass(m[i], support_ref, mass_ref, floor);
-    h[i] = select(class[i] == 3u32, max(s, h[i]), s);
+    let held = select(class[i] == 3u32, h[i], h[i] * (1.0 - shrink));
+    h[i] = max(s, min(h[i], held));
 }
 
 /// The smallest particle mass.

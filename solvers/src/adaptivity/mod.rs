@@ -254,6 +254,7 @@ impl Adaptivity {
             .real("support_ref", self.support_ref)
             .real("mass_ref", self.mass_ref)
             .real("floor", SUPPORT_MASS_FLOOR)
+            .real("shrink", self.transfer_rate / backend.dim() as f64)
             .run(backend)?;
         Ok(())
     }

@@ -56,7 +56,8 @@ pub fn successor_sources(
 }
 
 /// After the gather every successor holds its parent's fields; a child of a split (its
-/// parent's `successors` >= 2) moves to x_p + h_p o_c and takes the mass fraction f_c (the
+/// parent's `successors` >= 2) moves to x_p + h(m_p) o_c, h(m_p) the support of the parent's
+/// mass (not a drained parent's support still shrinking, commit.rs), and takes the mass fraction f_c (the
 /// last child the remainder, so the children's masses sum to the parent's), takes the
 /// support of its mass (commit.rs `support_of_mass`), and starts blending from the parent's
 /// density summed before the split (blending.rs `start_split_blend`, gathered with the rest).
@@ -79,7 +80,7 @@ pub fn place_children(
         let c = child[i];
         let first = n * (n - 1u32) / 2u32 - 1u32;
         let parent_mass = m[i];
-        let parent_support = h[i];
+        let parent_support = support_of_mass(parent_mass, support_ref, mass_ref, floor);
         x[i] += parent_support * pattern_offsets[first + c];
         let mut mass = parent_mass * pattern_fractions[first + c];
         if c + 1u32 == n {
