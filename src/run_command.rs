@@ -69,6 +69,15 @@ fn write_picture(sim: &mut Simulation, path: &Path) -> Result<(), String> {
     let dim = sim.scene().dimension;
     let x = vec_field(sim, "x")?;
     let v = vec_field(sim, "v")?;
+    // Adaptive scenes draw each particle with the spacing of its rest volume,
+    // (m_i / rho0)^(1/d): the particle sizes show. Uniform ones keep half the spacing.
+    let radii: Option<Vec<f64>> = if sim.scene().adaptivity.is_some() {
+        let rho0 = sim.scene().rest_density;
+        let m = vec_field(sim, "m")?;
+        Some(m.iter().map(|m| 0.5 * (m / rho0).powf(1.0 / f64::from(dim))).collect())
+    } else {
+        None
+    };
     let scene = sim.scene();
     let picture = Picture {
         dim,
@@ -78,10 +87,16 @@ fn write_picture(sim: &mut Simulation, path: &Path) -> Result<(), String> {
         view_max: scene.domain.max,
         width: 1200,
         radius: Some(0.5 * scene.particle_spacing),
+        radii: radii.as_deref(),
         range: None,
         colour_bar: true,
     };
     render_picture(path, &picture).map_err(|e| e.to_string())
+}
+
+/// frame_NNNNN.png beside the VTK frame of the same number.
+fn frame_picture_path(out: &Path, index: usize) -> PathBuf {
+    out.join(format!("frame_{index:05}.png"))
 }
 
 pub fn run(o: RunOptions) -> Result<(), String> {
@@ -96,6 +111,7 @@ pub fn run(o: RunOptions) -> Result<(), String> {
     let end = scene.time.end;
     let frame_dt = 1.0 / scene.output.frame_rate;
     let (vtk, png, checkpoint_every) = (scene.output.vtk, scene.output.png, scene.output.checkpoint_every_frames);
+    let png_frames = scene.output.png_frames;
     let mut sim = Simulation::new(scene, o.backend).map_err(|e| e.to_string())?;
     let stats_path = out.join("stats.csv");
     let mut series;
@@ -111,7 +127,12 @@ pub fn run(o: RunOptions) -> Result<(), String> {
         if vtk {
             write_frame(&mut sim, &mut series)?;
         }
+        if png_frames {
+            write_picture(&mut sim, &frame_picture_path(&out, 0))?;
+        }
     }
+    // The frame at or before the current time: 0 at the start, the last frame on a resume.
+    let mut frame_index = (sim.time() / frame_dt + 1e-9).floor() as usize;
     let mut next_frame = (sim.time() / frame_dt).floor() * frame_dt + frame_dt;
     let mut frames_written = 0u32;
 
@@ -147,6 +168,10 @@ pub fn run(o: RunOptions) -> Result<(), String> {
             next_frame += frame_dt;
             if vtk {
                 write_frame(&mut sim, &mut series)?;
+            }
+            frame_index += 1;
+            if png_frames {
+                write_picture(&mut sim, &frame_picture_path(&out, frame_index))?;
             }
             frames_written += 1;
             if checkpoint_every > 0 && frames_written.is_multiple_of(checkpoint_every) {

@@ -598,6 +598,7 @@ fn png_2d_particles_land_on_their_pixels_with_their_colours() {
         view_max: [10.0, 5.0, 0.0],
         width: 100,
         radius: Some(0.2),
+        radii: None,
         range: None,
         colour_bar: true,
     };
@@ -630,6 +631,7 @@ fn png_2d_particles_land_on_their_pixels_with_their_colours() {
     // Without the bar the picture is exactly the view; a tiny radius still fills one pixel.
     let small = Picture {
         radius: Some(1e-6),
+        radii: None,
         colour_bar: false,
         ..picture
     };
@@ -639,6 +641,59 @@ fn png_2d_particles_land_on_their_pixels_with_their_colours() {
     assert_eq!(img.at(10, 9), VIRIDIS_0);
     assert_eq!(img.at(11, 9), WHITE);
     assert_eq!(img.at(85, 44), VIRIDIS_1);
+}
+
+#[test]
+fn png_radii_per_particle_replace_the_common_radius() {
+    let dir = scratch("png_radii");
+    let path = dir.join("sizes.png");
+    // 10 px per unit: particle 0 of radius 0.2 (2 px), particle 1 of radius 0.6 (6 px).
+    let positions = [2.05, 2.55, 7.05, 2.55];
+    let values = [0.0, 1.0];
+    let radii = [0.2, 0.6];
+    let picture = Picture {
+        dim: 2,
+        positions: &positions,
+        values: &values,
+        view_min: [0.0, 0.0, 0.0],
+        view_max: [10.0, 5.0, 0.0],
+        width: 100,
+        radius: Some(0.4),
+        radii: Some(&radii),
+        range: None,
+        colour_bar: false,
+    };
+    render_picture(&path, &picture).unwrap();
+    let img = decode(&path);
+    // Centres at pixels (20, 24) and (70, 24); 4 px from a centre only the large disc fills.
+    assert_eq!(img.at(20, 24), VIRIDIS_0);
+    assert_eq!(img.at(24, 24), WHITE);
+    assert_eq!(img.at(23, 24), WHITE);
+    assert_eq!(img.at(70, 24), VIRIDIS_1);
+    assert_eq!(img.at(74, 24), VIRIDIS_1);
+    assert_eq!(img.at(70, 29), VIRIDIS_1);
+    assert_eq!(img.at(77, 24), WHITE);
+    // One radius per particle, each finite and non-negative.
+    let short = [0.2];
+    let e = render_picture(
+        &path,
+        &Picture {
+            radii: Some(&short),
+            ..picture
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("1 radii were given for 2 particles"), "{e}");
+    let bad = [0.2, f64::NAN];
+    let e = render_picture(
+        &path,
+        &Picture {
+            radii: Some(&bad),
+            ..picture
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("particle radius NaN"), "{e}");
 }
 
 #[test]
@@ -722,6 +777,7 @@ fn png_3d_draws_the_front_particle_on_top() {
             view_max: [10.0, 10.0, 5.0],
             width: 100,
             radius: Some(0.3),
+            radii: None,
             range: Some((0.0, 1.0)),
             colour_bar: false,
         };

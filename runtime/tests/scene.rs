@@ -88,6 +88,9 @@ fn every_shipped_scene_loads_and_validates() {
         "hydrostatic_2d.json",
         "hydrostatic_3d.json",
         "sdf_sphere_obstacle_3d.json",
+        "dam_break_adaptive_2d.json",
+        "double_dam_break_adaptive_3d.json",
+        "sdf_sphere_obstacle_adaptive_3d.json",
     ] {
         assert!(names.iter().any(|n| n == required), "scenes/{required} missing");
     }
@@ -268,7 +271,7 @@ fn defaults() {
     assert_eq!(s.time.gravity_ramp, 0.0);
     assert_eq!(s.time.gravity_fraction(0.0), 1.0);
     assert_eq!(s.output.frame_rate, 30.0);
-    assert!(s.output.vtk && s.output.png);
+    assert!(s.output.vtk && s.output.png && !s.output.png_frames);
     assert_eq!(s.output.checkpoint_every_frames, 0);
     assert_eq!(s.fluid[0].velocity, [0.0; 3]);
     assert_eq!(s.domain.min[2], 0.0);

@@ -782,3 +782,44 @@ fn a_periodic_box_at_rest_keeps_its_mass_while_it_coarsens() {
         assert!(sim.particles() < n0, "{sel}");
     }
 }
+
+#[test]
+fn the_adaptive_double_dam_break_keeps_its_mass_and_energy_bound_in_3d() {
+    // The shipped scene (spacing 0.02, alpha = 1000) at spacing 0.04: two levels, splits from
+    // the first pass. Until drained particles shrank their supports gradually (commit.rs
+    // `relax_support`), this run diverged at step 77 (kinetic energy 5,114 J at step 78).
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/double_dam_break_adaptive_3d.json");
+    for sel in BackendSelector::ALL {
+        let scene = adasph_runtime::scene::Scene::load(&path, &["particle_spacing=0.04".to_string()]).unwrap();
+        let Some(backend) = test_backend(sel, 3) else {
+            continue;
+        };
+        let mut sim = adasph_solvers::simulation::Simulation::with_backend(scene, backend).unwrap();
+        let m0 = sim.fluid_mass().unwrap();
+        // Energy bound: the columns (0.8 m high) release at most M g 0.4 m of potential energy.
+        let released = m0 * 9.81 * 0.4;
+        let (mut splits, mut merges, mut levels) = (0, 0, 0);
+        for _ in 0..90 {
+            let st = sim.step().unwrap();
+            splits += st.adapt.splits;
+            merges += st.adapt.merges;
+            levels = levels.max(st.levels);
+            assert_eq!(st.escaped, 0, "{sel}: step {}", st.step);
+            let drift = ((st.fluid_mass - m0) / m0).abs();
+            assert!(drift <= 1e-6, "{sel}: step {}: mass drift {drift:e}", st.step);
+            assert!(
+                st.kinetic_energy <= released,
+                "{sel}: step {}: kinetic energy {} J above the {released} J released",
+                st.step,
+                st.kinetic_energy
+            );
+        }
+        assert!(splits > 0 && merges > 0, "{sel}: {splits} splits, {merges} merges");
+        assert!(levels >= 2, "{sel}: {levels} levels");
+        eprintln!(
+            "{sel}: {} particles at t = {:.3} s, {splits} splits, {merges} merges",
+            sim.particles(),
+            sim.time()
+        );
+    }
+}

@@ -67,6 +67,9 @@ pub struct Picture<'a> {
     /// The particles' radius in world units; `None` estimates it as half the median
     /// distance between nearest neighbours. A disc covers at least one pixel.
     pub radius: Option<f64>,
+    /// One radius per particle in world units (adaptive scenes: particles of different
+    /// sizes); when given, it replaces `radius`.
+    pub radii: Option<&'a [f64]>,
     /// The values mapped to the two ends of the colour map; `None` takes the 1st and the
     /// 99th percentile of the finite values.
     pub range: Option<(f64, f64)>,
@@ -97,6 +100,7 @@ pub fn render_png(
             view_max,
             width,
             radius: None,
+            radii: None,
             range: None,
             colour_bar: true,
         },
@@ -177,6 +181,14 @@ impl Picture<'_> {
             Some(r) => return Err(format!("particle radius {r} is not a finite non-negative number")),
             None => estimate_radius(self.positions, d),
         };
+        if let Some(r) = self.radii {
+            if r.len() != n {
+                return Err(format!("{} radii were given for {n} particles", r.len()));
+            }
+            if let Some(bad) = r.iter().find(|r| !(r.is_finite() && **r >= 0.0)) {
+                return Err(format!("particle radius {bad} is not a finite non-negative number"));
+            }
+        }
         let (lo, hi) = match self.range {
             Some((lo, hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => (lo, hi),
             Some((lo, hi)) => return Err(format!("colour range [{lo}, {hi}] is empty or not finite")),
@@ -226,6 +238,7 @@ impl Picture<'_> {
             } else {
                 viridis(0.5)
             };
+            let r_px = self.radii.map_or(r_px, |r| r[i] * sx);
             let cx = (p[0] - x0) * sx;
             let cy = (y1 - p[1]) * sy;
             if cx < -r_px - 1.0

@@ -390,6 +390,8 @@ pub struct OutputSpec {
     pub vtk: bool,
     /// A PNG picture of the last frame (true).
     pub png: bool,
+    /// A PNG picture at every frame as well, frame_NNNNN.png (false).
+    pub png_frames: bool,
     /// A checkpoint every this many frames; 0 = only at the end.
     pub checkpoint_every_frames: u32,
 }
@@ -400,6 +402,7 @@ impl Default for OutputSpec {
             frame_rate: 30.0,
             vtk: true,
             png: true,
+            png_frames: false,
             checkpoint_every_frames: 0,
         }
     }
