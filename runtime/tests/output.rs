@@ -674,26 +674,18 @@ fn png_radii_per_particle_replace_the_common_radius() {
     assert_eq!(img.at(70, 29), VIRIDIS_1);
     assert_eq!(img.at(77, 24), WHITE);
     // One radius per particle, each finite and non-negative.
-    let short = [0.2];
-    let e = render_picture(
-        &path,
-        &Picture {
-            radii: Some(&short),
+    let wrong: [(&[f64], &str); 2] = [
+        (&[0.2], "1 radii were given for 2 particles"),
+        (&[0.2, f64::NAN], "particle radius NaN"),
+    ];
+    for (radii, message) in wrong {
+        let picture = Picture {
+            radii: Some(radii),
             ..picture
-        },
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("1 radii were given for 2 particles"), "{e}");
-    let bad = [0.2, f64::NAN];
-    let e = render_picture(
-        &path,
-        &Picture {
-            radii: Some(&bad),
-            ..picture
-        },
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("particle radius NaN"), "{e}");
+        };
+        let e = render_picture(&path, &picture).unwrap_err();
+        assert!(e.to_string().contains(message), "{e}");
+    }
 }
 
 #[test]
