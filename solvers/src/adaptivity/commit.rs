@@ -49,7 +49,7 @@ pub fn relax_support(
 ) {
     let s = support_of_mass(m[i], support_ref, mass_ref, floor);
     let held = select(class[i] == 3u32, h[i], h[i] * (1.0 - shrink));
-    h[i] = max(s, min(h[i], held));
+    h[i] = max(s, held);
 }
 
 /// The smallest particle mass.

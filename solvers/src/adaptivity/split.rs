@@ -57,10 +57,11 @@ pub fn successor_sources(
 
 /// After the gather every successor holds its parent's fields; a child of a split (its
 /// parent's `successors` >= 2) moves to x_p + h(m_p) o_c, h(m_p) the support of the parent's
-/// mass (not a drained parent's support still shrinking, commit.rs), and takes the mass fraction f_c (the
-/// last child the remainder, so the children's masses sum to the parent's), takes the
-/// support of its mass (commit.rs `support_of_mass`), and starts blending from the parent's
-/// density summed before the split (blending.rs `start_split_blend`, gathered with the rest).
+/// mass (not a drained parent's support still shrinking, commit.rs), takes the mass fraction
+/// f_c (the last child the remainder, so the children's masses sum to the parent's), takes
+/// the support of its mass (commit.rs `support_of_mass`), and starts blending from the
+/// parent's density summed before the split (blending.rs `start_split_blend`, gathered with
+/// the rest).
 #[kernel]
 pub fn place_children(
     child: Array<u32>,
