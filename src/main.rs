@@ -66,6 +66,13 @@ enum Command {
         /// cpu, cpu-f64 or gpu.
         #[arg(long, default_value = "cpu-f64")]
         backend: BackendSelector,
+        /// Override a key of every case's scene (after the resolution's spacing), e.g.
+        /// `adaptivity.alpha=64`; repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Run these particles per reference length instead of the case's three; repeatable.
+        #[arg(long = "resolution", value_name = "N")]
+        resolutions: Vec<u32>,
         /// Cases to run (default: all).
         cases: Vec<String>,
     },
@@ -152,12 +159,16 @@ fn main() -> ExitCode {
             out,
             refs,
             backend,
+            set,
+            resolutions,
             cases,
         }) => validate(adasph::validate::Options {
             quick,
             out,
             refs,
             backend,
+            set,
+            resolutions,
             cases,
         }),
         Some(Command::Kernels) => {

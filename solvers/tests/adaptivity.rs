@@ -153,7 +153,7 @@ fn totals(set: &ParticleSet, b: &mut dyn Backend) -> (f64, [f64; 2]) {
 fn pass(s: &mut Setup) -> adasph_solvers::adaptivity::AdaptStats {
     let b = s.backend.as_mut();
     let nb = s.search.update(b, &mut s.fluid).unwrap();
-    s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap()
+    s.adaptivity.adapt(b, &mut s.fluid, nb, &mut |_, _| Ok(())).unwrap()
 }
 
 /// Relative rounding allowance of a backend's scalar.
@@ -583,7 +583,7 @@ fn surface_distance_is_the_distance_to_the_free_faces() {
             .neighbors(None, nb)
             .run(b)
             .unwrap();
-        s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap();
+        s.adaptivity.adapt(b, &mut s.fluid, nb, &mut |_, _| Ok(())).unwrap();
         let x = real(&s.fluid, s.backend.as_mut(), "x");
         let d = real(&s.fluid, s.backend.as_mut(), "surface_distance");
         let side = nx as f64 * SPACING;
@@ -628,7 +628,7 @@ fn an_under_dense_interior_of_mixed_masses_is_not_a_surface() {
         // Under-dense everywhere, as DFSPH's non-negative pressures can leave a region.
         s.fluid.fill(b, "rho", ParamValue::Real(0.85 * REST_DENSITY)).unwrap();
         let nb = s.search.update(b, &mut s.fluid).unwrap();
-        s.adaptivity.adapt(b, &mut s.fluid, nb).unwrap();
+        s.adaptivity.adapt(b, &mut s.fluid, nb, &mut |_, _| Ok(())).unwrap();
         let x = real(&s.fluid, s.backend.as_mut(), "x");
         let d = real(&s.fluid, s.backend.as_mut(), "surface_distance");
         let side = nx as f64 * SPACING;

@@ -185,15 +185,17 @@ fn run_into(c: &Config, inputs: &Inputs, out: &mut RunOutcome) -> Result<(), Str
                 backend: c.backend,
                 resolution: c.resolution.label(),
             };
-            dam_break_front::run_stepping(&input, &mut sim, &mut |sim| tally.step(sim).map(drop))
-                .map(|run| {
-                    out.front_error = run
-                        .measures
-                        .iter()
-                        .find(|m| m.name.starts_with("front"))
-                        .map(|m| m.error);
-                })
-                .map_err(|e| e.to_string())
+            dam_break_front::run_stepping(&input, &mut sim, dam_break_front::Window::FrontAndHeight, &mut |sim| {
+                tally.step(sim).map(drop)
+            })
+            .map(|run| {
+                out.front_error = run
+                    .measures
+                    .iter()
+                    .find(|m| m.name.starts_with("front"))
+                    .map(|m| m.error);
+            })
+            .map_err(|e| e.to_string())
         }
         _ => {
             let end = scene.time.end;

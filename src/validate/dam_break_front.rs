@@ -35,6 +35,31 @@ pub const ADAPTIVE_CASE: Case = Case {
     ..CASE
 };
 
+/// The column over the front's window alone (Table 2, T <= 3: t <= 0.16 s at a = 2.25 in),
+/// for the comparisons that score the front only (the adaptivity issue's acceptance); the run
+/// ends at the last compared front time, before the layer thins.
+pub const FRONT_CASE: Case = Case {
+    name: "dam_break_martin_moyce_front",
+    run: run_front,
+    ..CASE
+};
+
+/// [`ADAPTIVE_CASE`] over the front's window alone ([`FRONT_CASE`]).
+pub const ADAPTIVE_FRONT_CASE: Case = Case {
+    name: "dam_break_martin_moyce_adaptive_front",
+    run: run_front,
+    ..ADAPTIVE_CASE
+};
+
+/// What a run compares, and so how long it runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Window {
+    /// The front (to T = 3) and the residual height (to tau = 7.4, t = 0.565 s).
+    FrontAndHeight,
+    /// The front alone, to its last compared time.
+    Front,
+}
+
 const MIN_NEIGHBOURS: u32 = 3;
 /// Table 2 is compared up to T = 3 (later the front thins to a few particles).
 const FRONT_T_MAX: f64 = 3.0;
@@ -66,7 +91,12 @@ fn mean_abs_error(series: &[(f64, f64)], reference: &[(f64, f64)]) -> f64 {
 
 fn run(input: &CaseInput) -> Result<CaseRun, ValidateError> {
     let mut sim = Simulation::new(input.scene.clone(), input.backend).map_err(|e| input.sim_error(e))?;
-    run_stepping(input, &mut sim, &mut |sim| sim.step().map(drop))
+    run_stepping(input, &mut sim, Window::FrontAndHeight, &mut |sim| sim.step().map(drop))
+}
+
+fn run_front(input: &CaseInput) -> Result<CaseRun, ValidateError> {
+    let mut sim = Simulation::new(input.scene.clone(), input.backend).map_err(|e| input.sim_error(e))?;
+    run_stepping(input, &mut sim, Window::Front, &mut |sim| sim.step().map(drop))
 }
 
 /// The case on `sim` (built from `input.scene`), advanced by `step` (`adasph bench` times
@@ -74,6 +104,7 @@ fn run(input: &CaseInput) -> Result<CaseRun, ValidateError> {
 pub(crate) fn run_stepping(
     input: &CaseInput,
     sim: &mut Simulation,
+    window: Window,
     step: &mut dyn FnMut(&mut Simulation) -> Result<(), SimulationError>,
 ) -> Result<CaseRun, ValidateError> {
     let scene = &input.scene;
@@ -101,8 +132,11 @@ pub(crate) fn run_stepping(
     }
     let t_scale = (g / a).sqrt();
     let front_scale = (n2 * g / a).sqrt();
-    let needed =
-        (height_ref.last().map_or(0.0, |p| p.0) / t_scale).max(front_ref.last().map_or(0.0, |p| p.0) / front_scale);
+    let front_end = front_ref.last().map_or(0.0, |p| p.0) / front_scale;
+    let needed = match window {
+        Window::FrontAndHeight => front_end.max(height_ref.last().map_or(0.0, |p| p.0) / t_scale),
+        Window::Front => front_end,
+    };
     if scene.time.end < needed {
         return Err(input.case_error(format!(
             "time.end = {} s ends before the last reference time {needed:.3} s",
@@ -141,55 +175,55 @@ pub(crate) fn run_stepping(
         step(sim).map_err(|e| input.sim_error(e))?;
     }
     let front_plot: Vec<(f64, f64)> = front.iter().copied().filter(|p| p.0 <= FRONT_T_MAX + 0.5).collect();
+    let mut measures = vec![Measure {
+        name: "front Z mean abs",
+        error: mean_abs_error(&front, &front_ref),
+        target: FRONT_TARGET,
+        unit: Unit::Absolute,
+    }];
+    let mut panels = vec![Panel {
+        title: "surge front",
+        x_label: "T = t sqrt(2 g / a)",
+        y_label: "Z = x / a",
+        reference: vec![
+            Curve {
+                label: "Martin & Moyce Table 2".into(),
+                points: front_ref,
+            },
+            Curve {
+                label: "M&M Fig. 3 (digitised)".into(),
+                points: figure.into_iter().filter(|p| p.0 <= FRONT_T_MAX + 0.5).collect(),
+            },
+        ],
+        simulated: Curve {
+            label: input.resolution.clone(),
+            points: front_plot,
+        },
+    }];
+    if window == Window::FrontAndHeight {
+        measures.push(Measure {
+            name: "height H mean abs",
+            error: mean_abs_error(&height, &height_ref),
+            target: HEIGHT_TARGET,
+            unit: Unit::Absolute,
+        });
+        panels.push(Panel {
+            title: "residual height",
+            x_label: "tau = t sqrt(g / a)",
+            y_label: "H = eta / (2 a)",
+            reference: vec![Curve {
+                label: "Martin & Moyce Table 6".into(),
+                points: height_ref,
+            }],
+            simulated: Curve {
+                label: input.resolution.clone(),
+                points: height,
+            },
+        });
+    }
     Ok(CaseRun {
-        measures: vec![
-            Measure {
-                name: "front Z mean abs",
-                error: mean_abs_error(&front, &front_ref),
-                target: FRONT_TARGET,
-                unit: Unit::Absolute,
-            },
-            Measure {
-                name: "height H mean abs",
-                error: mean_abs_error(&height, &height_ref),
-                target: HEIGHT_TARGET,
-                unit: Unit::Absolute,
-            },
-        ],
-        panels: vec![
-            Panel {
-                title: "surge front",
-                x_label: "T = t sqrt(2 g / a)",
-                y_label: "Z = x / a",
-                reference: vec![
-                    Curve {
-                        label: "Martin & Moyce Table 2".into(),
-                        points: front_ref,
-                    },
-                    Curve {
-                        label: "M&M Fig. 3 (digitised)".into(),
-                        points: figure.into_iter().filter(|p| p.0 <= FRONT_T_MAX + 0.5).collect(),
-                    },
-                ],
-                simulated: Curve {
-                    label: input.resolution.clone(),
-                    points: front_plot,
-                },
-            },
-            Panel {
-                title: "residual height",
-                x_label: "tau = t sqrt(g / a)",
-                y_label: "H = eta / (2 a)",
-                reference: vec![Curve {
-                    label: "Martin & Moyce Table 6".into(),
-                    points: height_ref,
-                }],
-                simulated: Curve {
-                    label: input.resolution.clone(),
-                    points: height,
-                },
-            },
-        ],
+        measures,
+        panels,
         particles,
         steps: sim.steps(),
     })

@@ -178,6 +178,8 @@ pub const CASES: &[&Case] = &[
     &hydrostatic::CASE_3D,
     &dam_break_front::CASE,
     &dam_break_front::ADAPTIVE_CASE,
+    &dam_break_front::FRONT_CASE,
+    &dam_break_front::ADAPTIVE_FRONT_CASE,
     &wall_pressure::CASE,
     &taylor_green::CASE,
     &channel_startup::POISEUILLE,
@@ -232,6 +234,10 @@ pub struct Options {
     pub out: PathBuf,
     pub refs: Option<PathBuf>,
     pub backend: BackendSelector,
+    /// `key.path=value` overrides applied to every case's scene after its resolution.
+    pub set: Vec<String>,
+    /// Particles per reference length to run instead of each case's own; empty = the case's.
+    pub resolutions: Vec<u32>,
     /// Case names; empty = all.
     pub cases: Vec<String>,
 }
@@ -240,17 +246,21 @@ pub struct Options {
 /// step scaled with the spacing (a fixed dt_max that is stable at the coarsest spacing lets
 /// DFSPH compress the finer ones' corners until they blow up).
 pub fn scene_at(case: &Case, scenes: &Path, n: u32) -> Result<Scene, ValidateError> {
+    scene_at_with(case, scenes, n, &[])
+}
+
+/// [`scene_at`] with further `key.path=value` overrides applied after the resolution's.
+pub fn scene_at_with(case: &Case, scenes: &Path, n: u32, set: &[String]) -> Result<Scene, ValidateError> {
     let path = scenes.join(case.scene);
     let base = Scene::load(&path, &[])?;
     let spacing = (case.reference_length)(&base) / n as f64;
     let dt_max = base.time.dt_max * spacing / base.particle_spacing;
-    Ok(Scene::load(
-        &path,
-        &[
-            format!("particle_spacing={spacing:e}"),
-            format!("time.dt_max={dt_max:e}"),
-        ],
-    )?)
+    let mut overrides = vec![
+        format!("particle_spacing={spacing:e}"),
+        format!("time.dt_max={dt_max:e}"),
+    ];
+    overrides.extend(set.iter().cloned());
+    Ok(Scene::load(&path, &overrides)?)
 }
 
 /// Run the selected cases, writing the report lines to `log` as they come and the series
@@ -296,7 +306,9 @@ pub fn run(options: &Options, log: &mut dyn Write) -> Result<Summary, ValidateEr
             case_refs.dir.display()
         )
         .map_err(io)?;
-        let resolutions: &[u32] = if options.quick {
+        let resolutions: &[u32] = if !options.resolutions.is_empty() {
+            &options.resolutions
+        } else if options.quick {
             &case.resolutions[..1]
         } else {
             &case.resolutions
@@ -306,7 +318,7 @@ pub fn run(options: &Options, log: &mut dyn Write) -> Result<Summary, ValidateEr
             let label = format!("{}/dx={n}", case.length_name);
             let input = CaseInput {
                 case,
-                scene: scene_at(case, &scenes, n)?,
+                scene: scene_at_with(case, &scenes, n, &options.set)?,
                 refs: &case_refs,
                 backend: options.backend,
                 resolution: label.clone(),

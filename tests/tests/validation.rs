@@ -112,6 +112,8 @@ fn quick_validation_reports_every_case_against_the_references() {
         out: out.clone(),
         refs: Some(refs.root),
         backend: BackendSelector::CpuF64,
+        set: Vec::new(),
+        resolutions: Vec::new(),
         cases: Vec::new(),
     };
     let mut text = Vec::new();

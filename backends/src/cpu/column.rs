@@ -4,7 +4,7 @@ use adasph_runtime::{BackendError, BufferId, ElemType, HostData, ParamValue, SVe
 use rayon::prelude::*;
 
 /// Below this many elements conversions run on the calling thread.
-const PAR_MIN: usize = 1 << 14;
+pub(crate) const PAR_MIN: usize = 1 << 14;
 
 /// One buffer: a column of the scalar, the vector, `u32` or `i32`.
 #[derive(Clone, Debug, PartialEq)]

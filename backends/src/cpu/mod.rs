@@ -12,7 +12,7 @@ use adasph_runtime::{
     Backend, BackendError, BackendSelector, BufferId, ElemType, HostData, Launch, OperationTime, ParamValue,
     ReduceValue, Scalar, ScalarKind, SdfScene, SphKernelKind,
 };
-use column::{Column, gather_slice};
+use column::{Column, PAR_MIN, gather_slice};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
 
@@ -111,8 +111,11 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         let Column::U32(perm_col) = self.column(perm)? else {
             return Err(BackendError::UnknownBuffer(perm));
         };
+        // In parallel only for long permutations: rayon's split of a few thousand entries
+        // costs more than the scan (the adaptive 2-D column gathers 54 fields a step).
         if let Some(bad) = perm_col[..n]
             .par_iter()
+            .with_min_len(PAR_MIN)
             .copied()
             .max()
             .filter(|&p| p as usize >= src_len)

@@ -62,3 +62,10 @@ pub fn drain_momentum(
     }
     v[i] += drain_dv[i] - back;
 }
+
+/// The number of particles light enough to be carried (`own_pressure_weight` below 1): with
+/// none, both kernels above change nothing and are skipped.
+#[kernel(reduce = sum)]
+pub fn light_count(m: Field<Real>, h: Field<Real>, support_mass_density: Param<Real>) -> u32 {
+    select(own_pressure_weight(m[i], h[i], support_mass_density) < 1.0, 1u32, 0u32)
+}

@@ -26,7 +26,7 @@ use adasph_runtime::{
 use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count, start_split_blend};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
 use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
-use draining::{drain_momentum, drain_velocity_change};
+use draining::{drain_momentum, drain_velocity_change, light_count};
 use merge::merge_select;
 use redistribute::{
     gave_count, merge_acceptance, merge_confirm, redistribute_apply, redistribution_weights, share_acceptance,
@@ -88,6 +88,7 @@ pub const KERNELS: &[&KernelMeta] = &[
     &blending_count,
     &drain_velocity_change,
     &drain_momentum,
+    &light_count,
     &min_mass,
     &max_mass,
 ];
@@ -104,6 +105,9 @@ pub struct Adaptivity {
     every: u32,
     passes: u64,
     initialised: bool,
+    /// Particles blending after the last pass; `None` before the first (a resumed run may
+    /// start with blends under way).
+    blending: Option<u32>,
     pattern_offsets: BufferId,
     pattern_fractions: BufferId,
     first_successor: Scratch,
@@ -148,6 +152,7 @@ impl Adaptivity {
             every: spec.every.max(1),
             passes: 0,
             initialised: false,
+            blending: None,
             pattern_offsets,
             pattern_fractions,
             first_successor: Scratch::default(),
@@ -174,7 +179,8 @@ impl Adaptivity {
         Ok(())
     }
 
-    /// The blending particles' viscosity, with the other non-pressure accelerations.
+    /// The blending particles' viscosity, with the other non-pressure accelerations (none
+    /// while nothing blends).
     pub fn add_blend_viscosity(
         &self,
         backend: &mut dyn Backend,
@@ -182,7 +188,7 @@ impl Adaptivity {
         neighbors: NeighborBuffers,
         dt: f64,
     ) -> Result<(), RuntimeError> {
-        if self.blend_viscosity > 0.0 {
+        if self.blend_viscosity > 0.0 && self.blending != Some(0) {
             KernelLaunch::new(&blend_viscosity, fluid)
                 .neighbors(None, neighbors)
                 .real("coefficient", self.blend_viscosity)
@@ -194,6 +200,7 @@ impl Adaptivity {
 
     /// After the pressure solve: draining particles take their neighbours' velocity
     /// (draining.rs); `support_mass_density` is the pressure solvers' (`own_pressure_weight`).
+    /// Skipped when no particle is light enough to be carried.
     pub fn carry_draining(
         &self,
         backend: &mut dyn Backend,
@@ -201,6 +208,14 @@ impl Adaptivity {
         neighbors: NeighborBuffers,
         support_mass_density: f64,
     ) -> Result<(), RuntimeError> {
+        let light = KernelLaunch::new(&light_count, fluid)
+            .real("support_mass_density", support_mass_density)
+            .run(backend)?
+            .as_u32()
+            .unwrap_or(u32::MAX);
+        if light == 0 {
+            return Ok(());
+        }
         KernelLaunch::new(&drain_velocity_change, fluid)
             .neighbors(None, neighbors)
             .real("support_mass_density", support_mass_density)
@@ -212,12 +227,15 @@ impl Adaptivity {
     }
 
     /// One adaptation pass at the end of a step: `neighbors` are the step's lists (the set
-    /// has not been reordered since). The set's particle count changes.
+    /// has not been reordered since). The set's particle count changes. `refresh_walls`
+    /// recomputes the wall terms at the advanced positions; the pass calls it only when it
+    /// splits, since only a split's blend reads them (blending.rs `start_split_blend`).
     pub fn adapt(
         &mut self,
         backend: &mut dyn Backend,
         fluid: &mut ParticleSet,
         neighbors: NeighborBuffers,
+        refresh_walls: &mut dyn FnMut(&mut dyn Backend, &ParticleSet) -> Result<(), RuntimeError>,
     ) -> Result<AdaptStats, AdaptivityError> {
         KernelLaunch::new(&blend_decay, fluid)
             .real("rate", self.blend_rate)
@@ -235,12 +253,13 @@ impl Adaptivity {
                 },
             )?;
             self.initialised = true;
-            self.pass(backend, fluid, neighbors, &mut stats)?;
+            self.pass(backend, fluid, neighbors, refresh_walls, &mut stats)?;
         }
         let count = |k: &'static KernelMeta, b: &mut dyn Backend, f: &ParticleSet| -> Result<u32, RuntimeError> {
             Ok(KernelLaunch::new(k, f).run(b)?.as_u32().unwrap_or(0))
         };
         stats.blending = count(&blending_count, backend, fluid)?;
+        self.blending = Some(stats.blending);
         let real = |k: &'static KernelMeta, b: &mut dyn Backend, f: &ParticleSet| -> Result<f64, RuntimeError> {
             Ok(KernelLaunch::new(k, f).run(b)?.as_real().unwrap_or(f64::NAN))
         };
@@ -264,6 +283,7 @@ impl Adaptivity {
         backend: &mut dyn Backend,
         fluid: &mut ParticleSet,
         nb: NeighborBuffers,
+        refresh_walls: &mut dyn FnMut(&mut dyn Backend, &ParticleSet) -> Result<(), RuntimeError>,
         stats: &mut AdaptStats,
     ) -> Result<(), AdaptivityError> {
         KernelLaunch::new(&classify_particles, fluid)
@@ -321,6 +341,7 @@ impl Adaptivity {
             return Ok(());
         }
         if stats.splits > 0 {
+            refresh_walls(backend, fluid)?;
             KernelLaunch::new(&start_split_blend, fluid)
                 .neighbors(None, nb)
                 .run(backend)?;

@@ -664,11 +664,12 @@ impl Simulation {
         }
         let adapt = match &mut self.adaptivity {
             Some(a) if !self.settling => {
-                // The wall terms at the advanced positions: a split's blend starts from the
-                // density summed there (adaptivity/blending.rs `start_split_blend`).
-                // (Not in the search's order any more: adaptivity runs the multi-level search.)
-                self.boundary.update(b, &self.fluid, None)?;
-                a.adapt(b, &mut self.fluid, nb)?
+                // The wall terms at the advanced positions, for a split's blend, which starts
+                // from the density summed there (adaptivity/blending.rs `start_split_blend`);
+                // the pass asks for them only when it splits. (Not in the search's order any
+                // more: adaptivity runs the multi-level search.)
+                let boundary = &mut self.boundary;
+                a.adapt(b, &mut self.fluid, nb, &mut |b, fluid| boundary.update(b, fluid, None))?
             }
             _ => AdaptStats {
                 min_mass: self.particle_mass,
