@@ -713,6 +713,7 @@ fn the_adaptive_dam_break_keeps_its_mass_while_it_adapts() {
                 "time.dt_max=0.001".to_string(),
                 "adaptivity.initial_sampling=uniform".to_string(),
                 "adaptivity.transfer_steps=10".to_string(),
+                "adaptivity.every=1".to_string(),
             ],
         )
         .unwrap();
