@@ -41,8 +41,6 @@ pub fn sdf_boundary_terms(
     sub_weight: Array<Real>,
     sub_gradient: Array<Vec>,
     stencil_cells: Param<u32>,
-    block_first: Array<u32>,
-    stencil_blocks: Param<u32>,
     stencil_spacing: Param<Real>,
     probes: Array<Vec>,
     probe_count: Param<u32>,
@@ -72,41 +70,26 @@ pub fn sdf_boundary_terms(
             let side = stencil_spacing * h[i];
             let reach = 0.5 * sqrt(to_real(DIM)) * side;
             let subs = select(DIM == 2, 4u32, 8u32);
-            for b in 0..stencil_blocks {
-                // A block (after the cells in the stencil arrays) that neither surface can
-                // reach counts whole: sdf is 1-Lipschitz, so each of its cells would too.
-                let rb = h[i] * stencil[stencil_cells + b];
-                let sb = sdf(x[i] + rb);
-                let plane_b = d + dot(n, rb);
-                if abs(sb) >= 2.0 * reach && abs(plane_b) >= 2.0 * reach {
-                    let fraction = select(sb < 0.0, 1.0, 0.0) - select(plane_b < 0.0, 1.0, 0.0);
+            for c in 0..stencil_cells {
+                let r = h[i] * stencil[c];
+                let s = sdf(x[i] + r);
+                let plane = d + dot(n, r);
+                if abs(s) >= reach && abs(plane) >= reach {
+                    // Whole cells: in one solid and not the other, or in both or neither.
+                    let fraction = select(s < 0.0, 1.0, 0.0) - select(plane < 0.0, 1.0, 0.0);
                     if fraction != 0.0 {
-                        lambda += fraction * stencil_weight[stencil_cells + b];
-                        gradient += (fraction / h[i]) * stencil_gradient[stencil_cells + b];
+                        lambda += fraction * stencil_weight[c];
+                        gradient += (fraction / h[i]) * stencil_gradient[c];
                     }
                 } else {
-                    for c in block_first[b]..block_first[b + 1u32] {
-                        let r = h[i] * stencil[c];
-                        let s = sdf(x[i] + r);
-                        let plane = d + dot(n, r);
-                        if abs(s) >= reach && abs(plane) >= reach {
-                            // Whole cells: in one solid and not the other, or in both or neither.
-                            let fraction = select(s < 0.0, 1.0, 0.0) - select(plane < 0.0, 1.0, 0.0);
-                            if fraction != 0.0 {
-                                lambda += fraction * stencil_weight[c];
-                                gradient += (fraction / h[i]) * stencil_gradient[c];
-                            }
-                        } else {
-                            for u in 0..subs {
-                                let ru = r + h[i] * sub_offsets[u];
-                                let solid = clamp(0.5 - 2.0 * sdf(x[i] + ru) / side, 0.0, 1.0);
-                                let half_space = clamp(0.5 - 2.0 * (d + dot(n, ru)) / side, 0.0, 1.0);
-                                let fraction = solid - half_space;
-                                if fraction != 0.0 {
-                                    lambda += fraction * sub_weight[c * subs + u];
-                                    gradient += (fraction / h[i]) * sub_gradient[c * subs + u];
-                                }
-                            }
+                    for u in 0..subs {
+                        let ru = r + h[i] * sub_offsets[u];
+                        let solid = clamp(0.5 - 2.0 * sdf(x[i] + ru) / side, 0.0, 1.0);
+                        let half_space = clamp(0.5 - 2.0 * (d + dot(n, ru)) / side, 0.0, 1.0);
+                        let fraction = solid - half_space;
+                        if fraction != 0.0 {
+                            lambda += fraction * sub_weight[c * subs + u];
+                            gradient += (fraction / h[i]) * sub_gradient[c * subs + u];
                         }
                     }
                 }
@@ -190,10 +173,6 @@ const QUADRATURE_POINTS: usize = 6;
 /// `spacing` = 2 / `stencil_cells` that overlap the unit ball (`dim` components each), the
 /// offsets of a cell's 2^dim sub-cells, and the integrals of W(-u) and grad W(-u) (W at
 /// x - y for y = x + u) over each cell and each sub-cell (cell-major).
-///
-/// The cells come in blocks of 2^dim (a grid of side 2 `spacing`), block by block: block `b`
-/// holds cells `block_first[b]..block_first[b + 1]`, and its integrals are its cells' sums, so
-/// a block that no surface cuts counts whole, with one `sdf` evaluation instead of 2^dim.
 pub struct CorrectionStencil {
     pub centres: Vec<f64>,
     pub weights: Vec<f64>,
@@ -201,10 +180,6 @@ pub struct CorrectionStencil {
     pub sub_offsets: Vec<f64>,
     pub sub_weights: Vec<f64>,
     pub sub_gradients: Vec<f64>,
-    pub block_centres: Vec<f64>,
-    pub block_weights: Vec<f64>,
-    pub block_gradients: Vec<f64>,
-    pub block_first: Vec<u32>,
     pub spacing: f64,
 }
 
@@ -261,66 +236,33 @@ pub fn correction_stencil(kind: SphKernelKind, dim: u32) -> CorrectionStencil {
         sub_offsets: sub_offsets.iter().flat_map(|o| o[..d].to_vec()).collect(),
         sub_weights: Vec::new(),
         sub_gradients: Vec::new(),
-        block_centres: Vec::new(),
-        block_weights: Vec::new(),
-        block_gradients: Vec::new(),
-        block_first: vec![0],
         spacing,
     };
-    // Blocks of 2 x 2 (x 2) cells; `cells` is even.
-    let blocks = cells / 2;
-    let block_depth = if dim == 2 { 1 } else { blocks };
-    let depth = if dim == 2 { 1 } else { 2 };
-    for bc in 0..block_depth {
-        for bb in 0..blocks {
-            for ba in 0..blocks {
-                let mut block_weight = 0.0;
-                let mut block_gradient = [0.0; 3];
-                let first = stencil.weights.len();
-                for c in 0..depth {
-                    for b in 0..2 {
-                        for a in 0..2 {
-                            let p = [
-                                centre(2 * ba + a),
-                                centre(2 * bb + b),
-                                if dim == 2 { 0.0 } else { centre(2 * bc + c) },
-                            ];
-                            // The cell's nearest point to the origin.
-                            let nearest: f64 = p[..d].iter().map(|v| (v.abs() - 0.5 * spacing).max(0.0).powi(2)).sum();
-                            if nearest >= 1.0 {
-                                continue;
-                            }
-                            let mut weight = 0.0;
-                            let mut gradient = [0.0; 3];
-                            for o in &sub_offsets {
-                                let sub_centre = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
-                                let (w, g) = cube_integrals(kind, dim, sub_centre, 0.5 * spacing);
-                                weight += w;
-                                for (total, part) in gradient.iter_mut().zip(g) {
-                                    *total += part;
-                                }
-                                stencil.sub_weights.push(w);
-                                stencil.sub_gradients.extend_from_slice(&g[..d]);
-                            }
-                            stencil.centres.extend_from_slice(&p[..d]);
-                            stencil.weights.push(weight);
-                            stencil.gradients.extend_from_slice(&gradient[..d]);
-                            block_weight += weight;
-                            for (total, part) in block_gradient.iter_mut().zip(gradient) {
-                                *total += part;
-                            }
-                        }
-                    }
-                }
-                if stencil.weights.len() == first {
+    let depth = if dim == 2 { 1 } else { cells };
+    for c in 0..depth {
+        for b in 0..cells {
+            for a in 0..cells {
+                let p = [centre(a), centre(b), if dim == 2 { 0.0 } else { centre(c) }];
+                // The cell's nearest point to the origin.
+                let nearest: f64 = p[..d].iter().map(|v| (v.abs() - 0.5 * spacing).max(0.0).powi(2)).sum();
+                if nearest >= 1.0 {
                     continue;
                 }
-                let corner = |k: usize| -1.0 + (k as f64 + 0.5) * 2.0 * spacing;
-                let block_centre = [corner(ba), corner(bb), corner(bc)];
-                stencil.block_centres.extend_from_slice(&block_centre[..d]);
-                stencil.block_weights.push(block_weight);
-                stencil.block_gradients.extend_from_slice(&block_gradient[..d]);
-                stencil.block_first.push(stencil.weights.len() as u32);
+                let mut weight = 0.0;
+                let mut gradient = [0.0; 3];
+                for o in &sub_offsets {
+                    let sub_centre = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
+                    let (w, g) = cube_integrals(kind, dim, sub_centre, 0.5 * spacing);
+                    weight += w;
+                    for (total, part) in gradient.iter_mut().zip(g) {
+                        *total += part;
+                    }
+                    stencil.sub_weights.push(w);
+                    stencil.sub_gradients.extend_from_slice(&g[..d]);
+                }
+                stencil.centres.extend_from_slice(&p[..d]);
+                stencil.weights.push(weight);
+                stencil.gradients.extend_from_slice(&gradient[..d]);
             }
         }
     }
@@ -356,8 +298,6 @@ pub struct SdfBoundary {
     sub_weight: adasph_runtime::BufferId,
     sub_gradient: adasph_runtime::BufferId,
     stencil_cells: u32,
-    block_first: adasph_runtime::BufferId,
-    stencil_blocks: u32,
     stencil_spacing: f64,
     probes: adasph_runtime::BufferId,
     probe_count: u32,
@@ -369,7 +309,6 @@ impl SdfBoundary {
         let (lambda, area) = boundary_tables(kind, dim);
         let stencil = correction_stencil(kind, dim);
         let stencil_cells = stencil.weights.len() as u32;
-        let stencil_blocks = stencil.block_weights.len() as u32;
         let probes = departure_probes(dim);
         let probe_count = (probes.len() / dim as usize) as u32;
         let spacing = stencil.spacing;
@@ -381,16 +320,13 @@ impl SdfBoundary {
         Ok(SdfBoundary {
             lambda: table(HostData::Real(lambda))?,
             area: table(HostData::Real(area))?,
-            // The blocks' entries follow the cells' (the kernel's index stencil_cells + b).
-            stencil: table(HostData::Vec([stencil.centres, stencil.block_centres].concat()))?,
-            stencil_weight: table(HostData::Real([stencil.weights, stencil.block_weights].concat()))?,
-            stencil_gradient: table(HostData::Vec([stencil.gradients, stencil.block_gradients].concat()))?,
+            stencil: table(HostData::Vec(stencil.centres))?,
+            stencil_weight: table(HostData::Real(stencil.weights))?,
+            stencil_gradient: table(HostData::Vec(stencil.gradients))?,
             sub_offsets: table(HostData::Vec(stencil.sub_offsets))?,
             sub_weight: table(HostData::Real(stencil.sub_weights))?,
             sub_gradient: table(HostData::Vec(stencil.sub_gradients))?,
             stencil_cells,
-            block_first: table(HostData::U32(stencil.block_first))?,
-            stencil_blocks,
             stencil_spacing: spacing,
             probes: table(HostData::Vec(probes))?,
             probe_count,
@@ -423,8 +359,6 @@ impl BoundaryModel for SdfBoundary {
             .buffer("sub_weight", self.sub_weight)
             .buffer("sub_gradient", self.sub_gradient)
             .u32("stencil_cells", self.stencil_cells)
-            .buffer("block_first", self.block_first)
-            .u32("stencil_blocks", self.stencil_blocks)
             .real("stencil_spacing", self.stencil_spacing)
             .buffer("probes", self.probes)
             .u32("probe_count", self.probe_count)
