@@ -161,3 +161,50 @@ fn quick_validation_reports_every_case_against_the_references() {
     }
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn the_front_window_scores_the_same_front_at_the_asked_resolution() {
+    let Some(refs) = refs() else {
+        return;
+    };
+    let out = std::env::temp_dir().join(format!("adasph-validate-front-{}", std::process::id()));
+    let options = Options {
+        quick: false,
+        out: out.clone(),
+        refs: Some(refs.root.clone()),
+        backend: BackendSelector::CpuF64,
+        set: vec!["viscosity.coefficient=0.02".into()],
+        resolutions: vec![10],
+        cases: vec!["dam_break_martin_moyce".into(), "dam_break_martin_moyce_front".into()],
+    };
+    let mut text = Vec::new();
+    let summary = validate::run(&options, &mut text).unwrap();
+    let text = String::from_utf8(text).unwrap();
+    eprintln!("{text}");
+    let lines: Vec<Line> = text.lines().filter_map(parse).collect();
+    let of = |case: &str| -> Vec<&Line> { lines.iter().filter(|l| l.case == case).collect() };
+    let (full, front) = (of("dam_break_martin_moyce"), of("dam_break_martin_moyce_front"));
+    assert_eq!(full.len(), 2, "the full case scores the front and the height");
+    assert_eq!(front.len(), 1, "the front window scores the front alone");
+    assert!(lines.iter().all(|l| l.resolution == "a/dx=10"));
+    assert_eq!(front[0].measure, full[0].measure);
+    // The same deterministic run up to the last front time: the same front error, but for
+    // the last reference time, which the window's final sample (the first step past it)
+    // brackets instead of the 2 ms grid (0.12389 against 0.12390 here).
+    let error = |case: &str| {
+        summary.cases.iter().find(|c| c.name == case).unwrap().rows[0]
+            .measure
+            .error
+    };
+    let (window, whole) = (error("dam_break_martin_moyce_front"), error("dam_break_martin_moyce"));
+    assert!((window - whole).abs() <= 1e-3 * whole, "{window} against {whole}");
+    // `--set` reaches the scene: an unknown key is refused, naming it.
+    let bad = Options {
+        set: vec!["viscosity.no_such_key=1".into()],
+        cases: vec!["dam_break_martin_moyce_front".into()],
+        ..options
+    };
+    let e = validate::run(&bad, &mut Vec::new()).unwrap_err().to_string();
+    assert!(e.contains("no_such_key"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+}
