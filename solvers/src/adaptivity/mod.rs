@@ -161,6 +161,12 @@ impl Adaptivity {
         })
     }
 
+    /// After the fields were replaced (a restored checkpoint): what the last pass counted
+    /// no longer holds.
+    pub fn fields_replaced(&mut self) {
+        self.blending = None;
+    }
+
     /// Every kernel the module launches, the sizing function's included.
     pub fn kernels(&self) -> Vec<&'static KernelMeta> {
         let mut k = KERNELS.to_vec();

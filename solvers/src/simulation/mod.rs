@@ -782,6 +782,9 @@ impl Simulation {
             self.fluid.upload(self.backend.as_mut(), name, data)?;
         }
         self.solver.restore_state(&c.scalars);
+        if let Some(a) = &mut self.adaptivity {
+            a.fields_replaced();
+        }
         self.step = c.step;
         self.time = c.time;
         self.dt_previous = c.dt;
