@@ -136,3 +136,34 @@ fn a_graded_start_is_settled_at_rest() {
         );
     }
 }
+
+#[test]
+fn a_graded_start_settles_where_it_was_sampled() {
+    for sel in BackendSelector::ALL {
+        let Some(backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        // The validation column: `centered` sampling, whose first layer also sums over rho0
+        // against the SDF walls (the shipped scene samples `inset`).
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenes/validation/dam_break_martin_moyce_adaptive.json");
+        let scene = Scene::load(&path, &[format!("particle_spacing={SPACING}")]).unwrap();
+        let lattice = scene.fluid_positions();
+        let uniform_mass = (lattice.len() / 2) as f64 * sizing(&scene).finest_mass;
+        let outermost = |p: &[f64], axis: usize| p.chunks(2).map(|q| q[axis]).fold(f64::MIN, f64::max);
+        let mut sim = Simulation::with_backend(scene, backend).unwrap();
+        let x = sim.download("x").unwrap().as_real().unwrap().to_vec();
+        let m: f64 = sim.download("m").unwrap().as_real().unwrap().iter().sum();
+        // Without the seam relief the level seams pushed the free faces out while settling:
+        // the front by 2.5 spacings at a/dx = 60.
+        for axis in [0, 1] {
+            let moved = (outermost(&x, axis) - outermost(&lattice, axis)) / SPACING;
+            eprintln!("{sel}: axis {axis}: the settled start's outermost layer moved {moved:.3} spacings");
+            assert!(moved.abs() < 0.25, "{sel}: axis {axis}: {moved} spacings");
+        }
+        // The relief takes mass only from over-dense particles: under a percent.
+        let taken = 1.0 - m / uniform_mass;
+        eprintln!("{sel}: the relief took {:.3} % of the mass", 100.0 * taken);
+        assert!((1e-4..0.01).contains(&taken), "{sel}: {taken}");
+    }
+}

@@ -17,8 +17,8 @@ use crate::neighbors::{NeighborError, NeighborSearch};
 use adasph_runtime::output::Checkpoint;
 use adasph_runtime::scene::{BoundaryMethod, InitialSampling, Scene, Shape, SolverKind, ViscosityKind, WallFriction};
 use adasph_runtime::{
-    Backend, BackendError, BackendSelector, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta, MemoryReport,
-    ParticleSet, RuntimeError,
+    Backend, BackendError, BackendSelector, BufferId, ElemType, FieldPlan, HostData, KernelLaunch, KernelMeta,
+    MemoryReport, NeighborBuffers, ParticleSet, RuntimeError,
 };
 use fluid_search::FluidSearch;
 
@@ -135,6 +135,11 @@ fn core_kernels(density: &'static KernelMeta) -> Vec<&'static KernelMeta> {
 
 /// The kernels of a scene with periodic axes.
 const PERIODIC_KERNELS: &[&KernelMeta] = &[&wrap_positions];
+
+/// `Simulation::relieve_level_seams`: two passes, after which the settling takes the
+/// largest density to rho0 (1 + 2e-4) in the Martin & Moyce column; more passes take more
+/// mass from the walls' first layer (docs/adaptivity.md, The start).
+const SEAM_RELIEF_PASSES: u32 = 2;
 
 /// The particle mass that makes a lattice of spacing `dx` have exactly the rest density:
 /// m = rho0 / sum_k W(k dx, h) over the lattice offsets k. With rho0 dx^d instead, the
@@ -402,6 +407,9 @@ impl Simulation {
             dt_previous: 0.0,
             settling: false,
         };
+        if graded_start {
+            sim.relieve_level_seams()?;
+        }
         if settle {
             sim.settle(SETTLE_STEPS)?;
         }
@@ -513,10 +521,9 @@ impl Simulation {
         Ok(l.run(self.backend.as_mut())?.as_real().unwrap_or(f64::NAN))
     }
 
-    /// Advance one time step.
-    pub fn step(&mut self) -> Result<StepStats, SimulationError> {
-        let rho0 = self.scene.rest_density;
-        let n = self.fluid.len();
+    /// The neighbour search, the wall terms and the summed density `rho` at the current
+    /// positions (with the pair gradients where the step keeps them).
+    fn sum_density(&mut self) -> Result<(NeighborBuffers, Option<BufferId>), SimulationError> {
         let nb = self.search.update(self.backend.as_mut(), &mut self.fluid)?;
         self.boundary
             .update(self.backend.as_mut(), &self.fluid, self.search.single_level_cells())?;
@@ -532,6 +539,41 @@ impl Simulation {
             density = density.buffer("grad_w_ij", g);
         }
         density.run(self.backend.as_mut())?;
+        Ok((nb, grad_w_ij))
+    }
+
+    /// Takes the excess mass out of a graded start's over-dense particles: m_i *= min(1,
+    /// rho0 / rho_i), in `SEAM_RELIEF_PASSES` passes. Where its levels' lattices meet, and in
+    /// the first layer against SDF walls, the start sums over rho0 (up to 10.3 % in the Martin
+    /// & Moyce column at a/dx = 60; 3.1 % and 1.1 % after one and two passes, which take 0.62
+    /// and 0.74 % of the mass; the settling does the rest). Particles at or under rho0, the
+    /// free surface among them, keep their mass. Without it the start settles by pushing its
+    /// free faces out (the column's front stood at Z = 1.021, 2.5 finest spacings ahead of
+    /// the sampled block; 1.0003 with it), and DFSPH, which corrects only compression, never
+    /// draws them back.
+    fn relieve_level_seams(&mut self) -> Result<(), SimulationError> {
+        let rho0 = self.scene.rest_density;
+        for _ in 0..SEAM_RELIEF_PASSES {
+            self.sum_density()?;
+            let (HostData::Real(rho), HostData::Real(mut m)) = (
+                self.fluid.download(self.backend.as_mut(), "rho")?,
+                self.fluid.download(self.backend.as_mut(), "m")?,
+            ) else {
+                unreachable!("rho and m are Real fields");
+            };
+            for (m, rho) in m.iter_mut().zip(&rho) {
+                *m *= (rho0 / rho).min(1.0);
+            }
+            self.fluid.upload(self.backend.as_mut(), "m", &HostData::Real(m))?;
+        }
+        Ok(())
+    }
+
+    /// Advance one time step.
+    pub fn step(&mut self) -> Result<StepStats, SimulationError> {
+        let rho0 = self.scene.rest_density;
+        let n = self.fluid.len();
+        let (nb, grad_w_ij) = self.sum_density()?;
         if let Some(a) = &self.adaptivity {
             a.blend_density(self.backend.as_mut(), &self.fluid)?;
         }
