@@ -138,7 +138,7 @@ const PERIODIC_KERNELS: &[&KernelMeta] = &[&wrap_positions];
 
 /// `Simulation::relieve_level_seams`: two passes, after which the settling takes the
 /// largest density to rho0 (1 + 2e-4) in the Martin & Moyce column; more passes take more
-/// mass from the walls' first layer (docs/adaptivity.md, The start).
+/// mass (docs/adaptivity.md, The start).
 const SEAM_RELIEF_PASSES: u32 = 2;
 
 /// The particle mass that makes a lattice of spacing `dx` have exactly the rest density:
