@@ -62,6 +62,7 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         }
     }
     all.extend_from_slice(adaptivity::KERNELS);
+    all.extend_from_slice(adaptivity::CORRECTION_KERNELS);
     all.extend_from_slice(&[
         &adaptivity::surface_distance::surface_distance_step,
         &adaptivity::surface_distance::surface_distance_commit,

@@ -61,6 +61,10 @@ pub struct AdaptivitySpec {
     pub blend_viscosity: f64,
     /// Adapt every this many steps (1).
     pub every: u32,
+    /// Steps of the online correction of a split's pattern, run after a pass that split,
+    /// each on a fresh neighbour search and density summation (0: none; Winchenbach & Kolb
+    /// 2021, Sec. 4.3).
+    pub pattern_correction: u32,
 }
 
 impl Default for AdaptivitySpec {
@@ -77,6 +81,7 @@ impl Default for AdaptivitySpec {
             transfer_steps: 100,
             blend_viscosity: 0.2,
             every: 1,
+            pattern_correction: 0,
         }
     }
 }

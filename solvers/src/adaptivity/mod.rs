@@ -9,6 +9,7 @@ pub mod commit;
 pub mod draining;
 pub mod graded_sampling;
 pub mod merge;
+pub mod pattern_correction;
 pub mod redistribute;
 pub mod sizing;
 pub mod split;
@@ -28,6 +29,7 @@ use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_part
 use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
 use draining::{drain_momentum, drain_velocity_change, light_count};
 use merge::merge_select;
+use pattern_correction::{apply_pattern_shift, pattern_correction_step, record_hidden_jump, split_density_error_sum};
 use redistribute::{
     gave_count, merge_acceptance, merge_confirm, redistribute_apply, redistribution_weights, share_acceptance,
 };
@@ -93,6 +95,14 @@ pub const KERNELS: &[&KernelMeta] = &[
     &max_mass,
 ];
 
+/// The kernels of the online pattern correction, enabled by `pattern_correction` > 0.
+pub const CORRECTION_KERNELS: &[&KernelMeta] = &[
+    &record_hidden_jump,
+    &pattern_correction_step,
+    &apply_pattern_shift,
+    &split_density_error_sum,
+];
+
 /// The adaptivity module of one fluid set.
 pub struct Adaptivity {
     sizing: Box<dyn SizingFunction>,
@@ -103,6 +113,8 @@ pub struct Adaptivity {
     transfer_rate: f64,
     blend_viscosity: f64,
     every: u32,
+    /// Steps of the online pattern correction after a pass that split (0: none).
+    correction_steps: u32,
     passes: u64,
     initialised: bool,
     /// Particles blending after the last pass; `None` before the first (a resumed run may
@@ -150,6 +162,7 @@ impl Adaptivity {
             transfer_rate: 1.0 / spec.transfer_steps.max(1) as f64,
             blend_viscosity: spec.blend_viscosity,
             every: spec.every.max(1),
+            correction_steps: spec.pattern_correction,
             passes: 0,
             initialised: false,
             blending: None,
@@ -170,8 +183,45 @@ impl Adaptivity {
     /// Every kernel the module launches, the sizing function's included.
     pub fn kernels(&self) -> Vec<&'static KernelMeta> {
         let mut k = KERNELS.to_vec();
+        if self.correction_steps > 0 {
+            k.extend_from_slice(CORRECTION_KERNELS);
+        }
         k.extend(self.sizing.kernels());
         k
+    }
+
+    /// Steps of the online pattern correction the host runs after a pass that split, each
+    /// on a fresh density summation (`correct_pattern`).
+    pub fn correction_steps(&self) -> u32 {
+        self.correction_steps
+    }
+
+    /// One step of the online pattern correction (pattern_correction.rs): `neighbors`, the
+    /// wall terms and `rho` are those of the children's current positions.
+    pub fn correct_pattern(
+        &self,
+        backend: &mut dyn Backend,
+        fluid: &ParticleSet,
+        neighbors: NeighborBuffers,
+    ) -> Result<(), RuntimeError> {
+        KernelLaunch::new(&pattern_correction_step, fluid)
+            .neighbors(None, neighbors)
+            .real("damping", pattern_correction::DAMPING)
+            .real("max_shift", pattern_correction::MAX_SHIFT)
+            .run(backend)?;
+        KernelLaunch::new(&apply_pattern_shift, fluid).run(backend)?;
+        Ok(())
+    }
+
+    /// sum_k (rho_k - rho_pre,k)^2 over the last split's fresh blending particles, from the
+    /// current `rho` (before the next step's blend); `None` without the correction's fields.
+    pub fn pattern_error(&self, backend: &mut dyn Backend, fluid: &ParticleSet) -> Result<Option<f64>, RuntimeError> {
+        if self.correction_steps == 0 {
+            return Ok(None);
+        }
+        Ok(KernelLaunch::new(&split_density_error_sum, fluid)
+            .run(backend)?
+            .as_real())
     }
 
     /// Fields the host initialises, with their initial value.
@@ -348,6 +398,9 @@ impl Adaptivity {
         }
         if stats.splits > 0 {
             refresh_walls(backend, fluid)?;
+            if self.correction_steps > 0 {
+                KernelLaunch::new(&record_hidden_jump, fluid).run(backend)?;
+            }
             KernelLaunch::new(&start_split_blend, fluid)
                 .neighbors(None, nb)
                 .run(backend)?;

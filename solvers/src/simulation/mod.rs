@@ -183,6 +183,8 @@ pub struct Simulation {
     density_kernel: &'static KernelMeta,
     pair_gradients: Option<Scratch>,
     adaptivity: Option<Adaptivity>,
+    /// The split density error at the start of each online correction step of the last step.
+    pattern_errors: Vec<f64>,
     /// The uniform particle mass, for the min/max mass columns without adaptivity.
     particle_mass: f64,
     /// m / h^d of a rest lattice, the same at every spacing (`own_pressure_weight`).
@@ -400,6 +402,7 @@ impl Simulation {
             density_kernel,
             pair_gradients,
             adaptivity,
+            pattern_errors: Vec::new(),
             particle_mass: mass,
             support_mass_density,
             time: 0.0,
@@ -569,6 +572,43 @@ impl Simulation {
         Ok(())
     }
 
+    /// The online pattern correction after a pass that split (adaptivity/pattern_correction.rs):
+    /// each step sums the density at the children's current positions, with the search and
+    /// the wall terms, and moves them down the gradient of the split's density error. The
+    /// error each step started from is kept (`pattern_correction_errors`).
+    fn correct_split_patterns(&mut self) -> Result<(), SimulationError> {
+        let steps = self.adaptivity.as_ref().map_or(0, Adaptivity::correction_steps);
+        for _ in 0..steps {
+            let (nb, _) = self.sum_density()?;
+            if let Some(a) = &self.adaptivity {
+                if let Some(e) = a.pattern_error(self.backend.as_mut(), &self.fluid)? {
+                    self.pattern_errors.push(e);
+                }
+                a.correct_pattern(self.backend.as_mut(), &self.fluid, nb)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// sum_k (rho_k - rho_pre,k)^2 (kg^2/m^6) over the fresh blending particles of the last
+    /// step's split, at the current positions (a fresh search and density summation): the
+    /// error the online pattern correction lowers. Meaningful after a step that split, before
+    /// the next; `None` without the correction.
+    pub fn split_density_error(&mut self) -> Result<Option<f64>, SimulationError> {
+        if self.adaptivity.as_ref().is_none_or(|a| a.correction_steps() == 0) {
+            return Ok(None);
+        }
+        self.sum_density()?;
+        let a = self.adaptivity.as_ref().expect("checked above");
+        Ok(a.pattern_error(self.backend.as_mut(), &self.fluid)?)
+    }
+
+    /// The split density error at the start of each correction step of the last step (empty
+    /// if it did not split or the correction is off).
+    pub fn pattern_correction_errors(&self) -> &[f64] {
+        &self.pattern_errors
+    }
+
     /// Advance one time step.
     pub fn step(&mut self) -> Result<StepStats, SimulationError> {
         let rho0 = self.scene.rest_density;
@@ -719,6 +759,11 @@ impl Simulation {
                 ..AdaptStats::default()
             },
         };
+
+        self.pattern_errors.clear();
+        if adapt.splits > 0 {
+            self.correct_split_patterns()?;
+        }
 
         self.time += dt;
         self.step += 1;

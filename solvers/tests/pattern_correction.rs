@@ -1,0 +1,122 @@
+//! The online pattern correction (solvers/src/adaptivity/pattern_correction.rs): after a
+//! split, the children move so that the densities summed with the actual neighbourhood and
+//! walls come closer to those summed just before the split.
+
+use adasph_backends::test_backend;
+use adasph_runtime::scene::Scene;
+use adasph_runtime::sph_kernel::w_of;
+use adasph_runtime::{BackendSelector, SVec};
+use adasph_solvers::simulation::Simulation;
+
+/// The Martin & Moyce column at a/dx = 20, sampled at twice the finest spacing: the first
+/// pass splits its outer layers (beside the free faces and the walls) into four each.
+const SPACING: f64 = 0.0028575;
+const CORRECTION_STEPS: u32 = 4;
+
+fn scene(correction_steps: u32) -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/dam_break_adaptive_2d.json");
+    Scene::load(
+        &path,
+        &[
+            format!("particle_spacing={SPACING}"),
+            "adaptivity.initial_sampling=\"uniform\"".to_string(),
+            format!("adaptivity.initial_spacing={}", 2.0 * SPACING),
+            format!("adaptivity.pattern_correction={correction_steps}"),
+        ],
+    )
+    .unwrap()
+}
+
+fn reals(sim: &mut Simulation, field: &str) -> Vec<f64> {
+    sim.download(field).unwrap().as_real().unwrap().to_vec()
+}
+
+/// sum_k (rho_k - rho_pre,k)^2 over the particles whose blend the split started, with rho_k
+/// summed here pair by pair (the walls' term as the step computed it).
+fn brute_force_split_error(sim: &mut Simulation) -> (f64, usize) {
+    let kind = sim.scene().kernel;
+    let x = reals(sim, "x");
+    let m = reals(sim, "m");
+    let h = reals(sim, "h");
+    let walls = reals(sim, "boundary_density");
+    let blend = reals(sim, "blend");
+    let reference = reals(sim, "blend_density");
+    let hidden = reals(sim, "hidden_jump");
+    let successors = sim.download("successors").unwrap().as_u32().unwrap().to_vec();
+    let n = m.len();
+    let (mut sum, mut fresh) = (0.0, 0);
+    for k in 0..n {
+        if blend[k] < 1.0 {
+            continue;
+        }
+        let mut rho = walls[k];
+        for j in 0..n {
+            let r = SVec::<f64, 2>([x[2 * k] - x[2 * j], x[2 * k + 1] - x[2 * j + 1]]);
+            rho += m[j] * w_of(kind, r, 0.5 * (h[k] + h[j]));
+        }
+        let target = reference[k] - if successors[k] >= 2 { 0.0 } else { hidden[k] };
+        sum += (rho - target).powi(2);
+        fresh += 1;
+    }
+    (sum, fresh)
+}
+
+#[test]
+fn the_online_correction_lowers_the_split_density_error() {
+    for sel in BackendSelector::ALL {
+        let Some(backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        let mut sim = Simulation::with_backend(scene(CORRECTION_STEPS), backend).unwrap();
+        let mass: f64 = reals(&mut sim, "m").iter().sum();
+        let before = sim.particles();
+        let stats = sim.step().unwrap();
+        assert!(stats.adapt.splits > 0, "{sel}: the first pass split nothing");
+        let errors = sim.pattern_correction_errors().to_vec();
+        let after = sim.split_density_error().unwrap().expect("the correction is on");
+        eprintln!(
+            "{sel}: {} of {before} particles split; split density error per step {errors:?}, after {after:.1}",
+            stats.adapt.splits
+        );
+        assert_eq!(errors.len(), CORRECTION_STEPS as usize, "{sel}");
+        // Each step lowers the error, and together they remove more than half of it.
+        for pair in errors.windows(2) {
+            assert!(pair[1] < pair[0], "{sel}: {errors:?}");
+        }
+        assert!(
+            after < errors[CORRECTION_STEPS as usize - 1],
+            "{sel}: {after} after {errors:?}"
+        );
+        assert!(after < 0.5 * errors[0], "{sel}: {after} against {}", errors[0]);
+
+        // The kernel's error against the densities summed pair by pair.
+        let (brute, fresh) = brute_force_split_error(&mut sim);
+        let tolerance = if sel == BackendSelector::CpuF64 { 1e-9 } else { 0.05 };
+        assert!(fresh > 4 * stats.adapt.splits as usize, "{sel}: {fresh} fresh blends");
+        assert!(
+            (brute - after).abs() <= tolerance * brute,
+            "{sel}: the kernel's {after} against {brute} summed pair by pair"
+        );
+
+        // Only positions moved: the mass is the split's, to rounding.
+        let now: f64 = reals(&mut sim, "m").iter().sum();
+        let rounding = if sel == BackendSelector::CpuF64 { 1e-12 } else { 1e-5 };
+        assert!((now - mass).abs() <= rounding * mass, "{sel}: {now} against {mass}");
+    }
+}
+
+/// Without the correction the module's fields and kernels are absent and the split's
+/// children keep their pattern positions.
+#[test]
+fn without_the_correction_a_scene_has_none_of_its_fields() {
+    let sim = Simulation::new(scene(0), BackendSelector::CpuF64).unwrap();
+    let fields: Vec<&str> = sim.plan().fields().map(|(name, _)| name).collect();
+    for field in ["hidden_jump", "pattern_shift"] {
+        assert!(!fields.contains(&field), "{field} in {fields:?}");
+    }
+    let with = Simulation::new(scene(CORRECTION_STEPS), BackendSelector::CpuF64).unwrap();
+    let fields: Vec<&str> = with.plan().fields().map(|(name, _)| name).collect();
+    for field in ["hidden_jump", "pattern_shift"] {
+        assert!(fields.contains(&field), "{field} not in {fields:?}");
+    }
+}
