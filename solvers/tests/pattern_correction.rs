@@ -91,6 +91,11 @@ fn the_online_correction_lowers_the_split_density_error() {
 
         // The kernel's error against the densities summed pair by pair.
         let (brute, fresh) = brute_force_split_error(&mut sim);
+        eprintln!(
+            "{sel}: {fresh} fresh blends; root mean square error {:.1} kg/m^3 before, {:.1} after",
+            (errors[0] / fresh as f64).sqrt(),
+            (after / fresh as f64).sqrt()
+        );
         let tolerance = if sel == BackendSelector::CpuF64 { 1e-9 } else { 0.05 };
         assert!(fresh > 4 * stats.adapt.splits as usize, "{sel}: {fresh} fresh blends");
         assert!(
