@@ -977,7 +977,20 @@ fn adaptivity_block_enables_the_module_with_defaults() {
     // alpha^(1/d): the coarsest spacing over the finest.
     assert!((a.spacing_ratio_max(2) - a.alpha.sqrt()).abs() < 1e-12);
     let h = scene.support_radius();
-    assert_eq!(a.coarsening_distance_or_default(h), 3.0 * h);
+    // The shipped column coarsens from 2 finest supports (docs/adaptivity.md); the default is 3.
+    assert_eq!(a.coarsening_supports, Some(2.0));
+    assert_eq!(a.coarsening_distance_or_default(h), 2.0 * h);
+    let default = load("hydrostatic_2d.json", &["boundary.method=sdf", "adaptivity.alpha=16"]);
+    let h = default.support_radius();
+    assert_eq!(default.adaptivity.unwrap().coarsening_distance_or_default(h), 3.0 * h);
+    let metres = load(
+        "dam_break_adaptive_2d.json",
+        &[
+            "adaptivity.coarsening_supports=null",
+            "adaptivity.coarsening_distance=0.01",
+        ],
+    );
+    assert_eq!(metres.adaptivity.unwrap().coarsening_distance_or_default(h), 0.01);
     // Without the block there is no adaptivity; `--set` creates it.
     assert!(load("dam_break_2d.json", &[]).adaptivity.is_none());
     let set = load("hydrostatic_2d.json", &["boundary.method=sdf", "adaptivity.alpha=100"]);
@@ -1002,6 +1015,21 @@ fn error_adaptivity_values() {
         "-1",
     );
     assert_error(&["boundary.method=sdf", "adaptivity.every=0"], "adaptivity.every", "0");
+    assert_error(
+        &["boundary.method=sdf", "adaptivity.coarsening_supports=-2"],
+        "adaptivity.coarsening_supports",
+        "-2",
+    );
+    let e = assert_error(
+        &[
+            "boundary.method=sdf",
+            "adaptivity.coarsening_supports=2",
+            "adaptivity.coarsening_distance=0.1",
+        ],
+        "adaptivity.coarsening_supports",
+        "2",
+    );
+    assert!(e.message.contains("not both"), "{e}");
     assert_error(
         &["boundary.method=sdf", "adaptivity.transfer_steps=0"],
         "adaptivity.transfer_steps",

@@ -161,9 +161,10 @@ fn a_graded_start_settles_where_it_was_sampled() {
             eprintln!("{sel}: axis {axis}: the settled start's outermost layer moved {moved:.3} spacings");
             assert!(moved.abs() < 0.25, "{sel}: axis {axis}: {moved} spacings");
         }
-        // The relief takes mass only from over-dense particles: under a percent.
+        // The relief takes mass only from over-dense particles, the seams' excess: 1.17 % with
+        // the case's finest band of 2 supports (0.89 % with 3, whose seams lie deeper).
         let taken = 1.0 - m / uniform_mass;
         eprintln!("{sel}: the relief took {:.3} % of the mass", 100.0 * taken);
-        assert!((1e-4..0.01).contains(&taken), "{sel}: {taken}");
+        assert!((1e-4..0.02).contains(&taken), "{sel}: {taken}");
     }
 }

@@ -27,6 +27,9 @@ pub enum InitialSampling {
     Uniform,
 }
 
+/// The default coarsening distance, in finest support radii.
+pub const DEFAULT_COARSENING_SUPPORTS: f64 = 3.0;
+
 /// Adaptivity settings. Lengths are in metres; `None` picks the default from the finest
 /// particle spacing `s` (the scene's `particle_spacing`) and support radius `h`.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -34,9 +37,12 @@ pub enum InitialSampling {
 pub struct AdaptivitySpec {
     /// The largest particle volume as a multiple of the finest one (64).
     pub alpha: f64,
-    /// The distance from the free surface below which every particle has the finest size
-    /// (default 3 h).
+    /// The distance from the free surface below which every particle has the finest size,
+    /// in metres (default `coarsening_supports` h).
     pub coarsening_distance: Option<f64>,
+    /// The same distance in finest support radii h, so that it follows `particle_spacing`
+    /// (3 unless `coarsening_distance` is given; give one of the two).
+    pub coarsening_supports: Option<f64>,
     /// How fast the target spacing grows with the distance beyond `coarsening_distance`:
     /// d(spacing) / d(distance), dimensionless (0.25).
     pub grading: f64,
@@ -72,6 +78,7 @@ impl Default for AdaptivitySpec {
         AdaptivitySpec {
             alpha: 64.0,
             coarsening_distance: None,
+            coarsening_supports: None,
             grading: 0.25,
             surface_distance_max: None,
             initial_sampling: InitialSampling::Graded,
@@ -92,9 +99,11 @@ impl AdaptivitySpec {
         self.alpha.powf(1.0 / dim as f64)
     }
 
-    /// `coarsening_distance` or its default, for finest support radius `h`.
+    /// `coarsening_distance`, else `coarsening_supports` (default 3) times the finest support
+    /// radius `h`.
     pub fn coarsening_distance_or_default(&self, h: f64) -> f64 {
-        self.coarsening_distance.unwrap_or(3.0 * h)
+        self.coarsening_distance
+            .unwrap_or(self.coarsening_supports.unwrap_or(DEFAULT_COARSENING_SUPPORTS) * h)
     }
 
     /// `surface_distance_max` or its default: the distance where the target spacing reaches

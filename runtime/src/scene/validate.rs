@@ -446,6 +446,16 @@ fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) ->
     if let Some(d) = a.coarsening_distance {
         c.non_negative("adaptivity.coarsening_distance", d)?;
     }
+    if let Some(k) = a.coarsening_supports {
+        c.non_negative("adaptivity.coarsening_supports", k)?;
+        if a.coarsening_distance.is_some() {
+            return Err(c.err(
+                "adaptivity.coarsening_supports",
+                num(k),
+                "give `coarsening_distance` (metres) or `coarsening_supports` (finest supports), not both",
+            ));
+        }
+    }
     if let Some(d) = a.surface_distance_max {
         c.positive("adaptivity.surface_distance_max", d)?;
     }
