@@ -974,6 +974,10 @@ fn adaptivity_block_enables_the_module_with_defaults() {
         .expect("the adaptive scene has an adaptivity block");
     assert_eq!(scene.boundary.method, BoundaryMethod::Sdf);
     assert_eq!(a.blend_steps, 30);
+    // The online pattern correction is off unless the scene asks for it.
+    assert_eq!(a.pattern_correction, 0);
+    let corrected = load("dam_break_adaptive_2d.json", &["adaptivity.pattern_correction=3"]);
+    assert_eq!(corrected.adaptivity.unwrap().pattern_correction, 3);
     // alpha^(1/d): the coarsest spacing over the finest.
     assert!((a.spacing_ratio_max(2) - a.alpha.sqrt()).abs() < 1e-12);
     let h = scene.support_radius();

@@ -125,3 +125,86 @@ fn without_the_correction_a_scene_has_none_of_its_fields() {
         assert!(fields.contains(&field), "{field} not in {fields:?}");
     }
 }
+
+/// The kernel's move of each child away from the walls points down the gradient of E,
+/// differentiated here by central differences of the densities summed pair by pair (so a
+/// wrong sign or a missing term of d rho / d x_c shows).
+#[test]
+fn each_child_moves_down_the_split_error_gradient() {
+    for sel in BackendSelector::ALL {
+        let Some(backend) = test_backend(sel, 2) else {
+            continue;
+        };
+        let mut sim = Simulation::with_backend(scene(CORRECTION_STEPS), backend).unwrap();
+        assert!(sim.step().unwrap().adapt.splits > 0, "{sel}");
+        // A fresh summation at the corrected positions, then one more correction step.
+        sim.split_density_error().unwrap();
+        let kind = sim.scene().kernel;
+        let x = reals(&mut sim, "x");
+        let m = reals(&mut sim, "m");
+        let h = reals(&mut sim, "h");
+        let walls = reals(&mut sim, "boundary_density");
+        let blend = reals(&mut sim, "blend");
+        let reference = reals(&mut sim, "blend_density");
+        let hidden = reals(&mut sim, "hidden_jump");
+        let successors = sim.download("successors").unwrap().as_u32().unwrap().to_vec();
+        sim.pattern_correction_step().unwrap();
+        let moved = reals(&mut sim, "x");
+        let shift = reals(&mut sim, "pattern_shift");
+        let n = m.len();
+        for k in 0..2 * n {
+            // The same order: the step's search found the particles where they were.
+            assert!(
+                (moved[k] - shift[k] - x[k]).abs() <= 1e-6 * (1.0 + x[k].abs()),
+                "{sel}: {k}"
+            );
+        }
+        let fresh: Vec<usize> = (0..n).filter(|&k| blend[k] >= 1.0).collect();
+        let target = |k: usize| reference[k] - if successors[k] >= 2 { 0.0 } else { hidden[k] };
+        let density = |k: usize, p: &[f64]| -> f64 {
+            let mut rho = walls[k];
+            for j in 0..n {
+                let r = SVec::<f64, 2>([p[2 * k] - p[2 * j], p[2 * k + 1] - p[2 * j + 1]]);
+                rho += m[j] * w_of(kind, r, 0.5 * (h[k] + h[j]));
+            }
+            rho
+        };
+        let (mut checked, mut worst) = (0, 1.0f64);
+        for &c in &fresh {
+            if successors[c] < 2 || walls[c] != 0.0 {
+                continue;
+            }
+            // E restricted to the fresh particles whose density x_c reaches.
+            let reach = 2.0 * h.iter().copied().fold(0.0, f64::max);
+            let near: Vec<usize> = fresh
+                .iter()
+                .copied()
+                .filter(|&k| (x[2 * k] - x[2 * c]).hypot(x[2 * k + 1] - x[2 * c + 1]) < reach)
+                .collect();
+            let error = |p: &[f64]| -> f64 { near.iter().map(|&k| (density(k, p) - target(k)).powi(2)).sum() };
+            let eps = 1e-5 * h[c];
+            let mut gradient = [0.0; 2];
+            let mut p = x.clone();
+            for (axis, g) in gradient.iter_mut().enumerate() {
+                p[2 * c + axis] = x[2 * c + axis] + eps;
+                let up = error(&p);
+                p[2 * c + axis] = x[2 * c + axis] - eps;
+                let down = error(&p);
+                p[2 * c + axis] = x[2 * c + axis];
+                *g = (up - down) / (2.0 * eps);
+            }
+            let (s, g) = ([shift[2 * c], shift[2 * c + 1]], gradient);
+            let (ls, lg) = (s[0].hypot(s[1]), g[0].hypot(g[1]));
+            if ls == 0.0 || lg == 0.0 {
+                continue;
+            }
+            let cos = -(s[0] * g[0] + s[1] * g[1]) / (ls * lg);
+            worst = worst.min(cos);
+            checked += 1;
+        }
+        eprintln!("{sel}: {checked} children away from the walls, the least cos(shift, -grad E) {worst:.5}");
+        assert!(checked >= 20, "{sel}: {checked} children checked");
+        let least = if sel == BackendSelector::CpuF64 { 0.999 } else { 0.95 };
+        assert!(worst > least, "{sel}: cos {worst}");
+    }
+}

@@ -73,12 +73,14 @@ pub fn pattern_correction_step(
         }
         let gradient = e_i * own + m[i] * push;
         let curvature = dot(own, own) + m[i] * m[i] * spread;
-        if curvature > 0.0 {
-            shift = (-damping / curvature) * gradient;
-            let longest = max_shift * h[i];
-            let len = length(shift);
-            if len > longest {
-                shift = (longest / len) * shift;
+        let slope = length(gradient);
+        let longest = max_shift * h[i];
+        // Clamped before dividing: a tiny curvature in f32 would overflow the step.
+        if slope > 0.0 {
+            if damping * slope > longest * curvature {
+                shift = (-longest / slope) * gradient;
+            } else {
+                shift = (-damping / curvature) * gradient;
             }
         }
     }

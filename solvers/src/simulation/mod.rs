@@ -575,25 +575,51 @@ impl Simulation {
     /// The online pattern correction after a pass that split (adaptivity/pattern_correction.rs):
     /// each step sums the density at the children's current positions, with the search and
     /// the wall terms, and moves them down the gradient of the split's density error. The
-    /// error each step started from is kept (`pattern_correction_errors`).
+    /// error each step started from is kept (`pattern_correction_errors`). After it `rho`
+    /// holds the unblended sum of the last correction step (the next step sums it anew).
     fn correct_split_patterns(&mut self) -> Result<(), SimulationError> {
         let steps = self.adaptivity.as_ref().map_or(0, Adaptivity::correction_steps);
         for _ in 0..steps {
-            let (nb, _) = self.sum_density()?;
-            if let Some(a) = &self.adaptivity {
-                if let Some(e) = a.pattern_error(self.backend.as_mut(), &self.fluid)? {
-                    self.pattern_errors.push(e);
-                }
-                a.correct_pattern(self.backend.as_mut(), &self.fluid, nb)?;
+            self.pattern_correction_step()?;
+        }
+        if steps > 0 {
+            // The moved children, like advanced particles, back into a periodic box and out
+            // of the walls.
+            let b = self.backend.as_mut();
+            if self.scene.periodic.contains(&true) {
+                let d = &self.scene.domain;
+                KernelLaunch::new(&wrap_positions, &self.fluid)
+                    .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
+                    .run(b)?;
             }
+            self.boundary.after_advance(b, &self.fluid)?;
+        }
+        Ok(())
+    }
+
+    /// One step of the online pattern correction: the search, the wall terms and the density
+    /// at the current positions, the split density error (kept), and the children's move
+    /// (field `pattern_shift`). The step runs `adaptivity.pattern_correction` of them after a
+    /// pass that splits; a test can run one more. A no-op without the correction.
+    pub fn pattern_correction_step(&mut self) -> Result<(), SimulationError> {
+        if self.adaptivity.as_ref().is_none_or(|a| a.correction_steps() == 0) {
+            return Ok(());
+        }
+        let (nb, _) = self.sum_density()?;
+        if let Some(a) = &self.adaptivity {
+            if let Some(e) = a.pattern_error(self.backend.as_mut(), &self.fluid)? {
+                self.pattern_errors.push(e);
+            }
+            a.correct_pattern(self.backend.as_mut(), &self.fluid, nb)?;
         }
         Ok(())
     }
 
     /// sum_k (rho_k - rho_pre,k)^2 (kg^2/m^6) over the fresh blending particles of the last
-    /// step's split, at the current positions (a fresh search and density summation): the
-    /// error the online pattern correction lowers. Meaningful after a step that split, before
-    /// the next; `None` without the correction.
+    /// step's split, at the current positions (a fresh search and density summation, which
+    /// reorders the set and leaves `rho` the unblended sum): the error the online pattern
+    /// correction lowers. Meaningful after a step that split, before the next; `None` without
+    /// the correction.
     pub fn split_density_error(&mut self) -> Result<Option<f64>, SimulationError> {
         if self.adaptivity.as_ref().is_none_or(|a| a.correction_steps() == 0) {
             return Ok(None);
