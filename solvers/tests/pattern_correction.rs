@@ -31,34 +31,69 @@ fn reals(sim: &mut Simulation, field: &str) -> Vec<f64> {
     sim.download(field).unwrap().as_real().unwrap().to_vec()
 }
 
-/// sum_k (rho_k - rho_pre,k)^2 over the particles whose blend the split started, with rho_k
-/// summed here pair by pair (the walls' term as the step computed it).
-fn brute_force_split_error(sim: &mut Simulation) -> (f64, usize) {
-    let kind = sim.scene().kernel;
-    let x = reals(sim, "x");
-    let m = reals(sim, "m");
-    let h = reals(sim, "h");
-    let walls = reals(sim, "boundary_density");
-    let blend = reals(sim, "blend");
-    let reference = reals(sim, "blend_density");
-    let hidden = reals(sim, "hidden_jump");
-    let successors = sim.download("successors").unwrap().as_u32().unwrap().to_vec();
-    let n = m.len();
-    let (mut sum, mut fresh) = (0.0, 0);
-    for k in 0..n {
-        if blend[k] < 1.0 {
-            continue;
+/// The fields of a split's error, downloaded after a density summation.
+struct SplitState {
+    kind: adasph_runtime::SphKernelKind,
+    x: Vec<f64>,
+    m: Vec<f64>,
+    h: Vec<f64>,
+    walls: Vec<f64>,
+    blend: Vec<f64>,
+    reference: Vec<f64>,
+    hidden: Vec<f64>,
+    successors: Vec<u32>,
+}
+
+impl SplitState {
+    fn download(sim: &mut Simulation) -> Self {
+        SplitState {
+            kind: sim.scene().kernel,
+            x: reals(sim, "x"),
+            m: reals(sim, "m"),
+            h: reals(sim, "h"),
+            walls: reals(sim, "boundary_density"),
+            blend: reals(sim, "blend"),
+            reference: reals(sim, "blend_density"),
+            hidden: reals(sim, "hidden_jump"),
+            successors: sim.download("successors").unwrap().as_u32().unwrap().to_vec(),
         }
-        let mut rho = walls[k];
-        for j in 0..n {
-            let r = SVec::<f64, 2>([x[2 * k] - x[2 * j], x[2 * k + 1] - x[2 * j + 1]]);
-            rho += m[j] * w_of(kind, r, 0.5 * (h[k] + h[j]));
-        }
-        let target = reference[k] - if successors[k] >= 2 { 0.0 } else { hidden[k] };
-        sum += (rho - target).powi(2);
-        fresh += 1;
     }
-    (sum, fresh)
+
+    fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// The particles whose blend the split started.
+    fn fresh(&self) -> Vec<usize> {
+        (0..self.len()).filter(|&k| self.blend[k] >= 1.0).collect()
+    }
+
+    /// rho_pre,k: a child's parent density, a neighbour's reference without its hidden jump.
+    fn target(&self, k: usize) -> f64 {
+        self.reference[k] - if self.successors[k] >= 2 { 0.0 } else { self.hidden[k] }
+    }
+
+    /// rho_k at positions `p`, summed pair by pair (the walls' term as the step computed it).
+    fn density(&self, k: usize, p: &[f64]) -> f64 {
+        let mut rho = self.walls[k];
+        for j in 0..self.len() {
+            let r = SVec::<f64, 2>([p[2 * k] - p[2 * j], p[2 * k + 1] - p[2 * j + 1]]);
+            rho += self.m[j] * w_of(self.kind, r, 0.5 * (self.h[k] + self.h[j]));
+        }
+        rho
+    }
+}
+
+/// sum_k (rho_k - rho_pre,k)^2 over the particles whose blend the split started, with rho_k
+/// summed here pair by pair, and their number.
+fn brute_force_split_error(sim: &mut Simulation) -> (f64, usize) {
+    let state = SplitState::download(sim);
+    let fresh = state.fresh();
+    let sum = fresh
+        .iter()
+        .map(|&k| (state.density(k, &state.x) - state.target(k)).powi(2))
+        .sum();
+    (sum, fresh.len())
 }
 
 #[test]
@@ -139,19 +174,11 @@ fn each_child_moves_down_the_split_error_gradient() {
         assert!(sim.step().unwrap().adapt.splits > 0, "{sel}");
         // A fresh summation at the corrected positions, then one more correction step.
         sim.split_density_error().unwrap();
-        let kind = sim.scene().kernel;
-        let x = reals(&mut sim, "x");
-        let m = reals(&mut sim, "m");
-        let h = reals(&mut sim, "h");
-        let walls = reals(&mut sim, "boundary_density");
-        let blend = reals(&mut sim, "blend");
-        let reference = reals(&mut sim, "blend_density");
-        let hidden = reals(&mut sim, "hidden_jump");
-        let successors = sim.download("successors").unwrap().as_u32().unwrap().to_vec();
+        let state = SplitState::download(&mut sim);
         sim.pattern_correction_step().unwrap();
         let moved = reals(&mut sim, "x");
         let shift = reals(&mut sim, "pattern_shift");
-        let n = m.len();
+        let (x, h, n) = (&state.x, &state.h, state.len());
         for k in 0..2 * n {
             // The same order: the step's search found the particles where they were.
             assert!(
@@ -159,19 +186,10 @@ fn each_child_moves_down_the_split_error_gradient() {
                 "{sel}: {k}"
             );
         }
-        let fresh: Vec<usize> = (0..n).filter(|&k| blend[k] >= 1.0).collect();
-        let target = |k: usize| reference[k] - if successors[k] >= 2 { 0.0 } else { hidden[k] };
-        let density = |k: usize, p: &[f64]| -> f64 {
-            let mut rho = walls[k];
-            for j in 0..n {
-                let r = SVec::<f64, 2>([p[2 * k] - p[2 * j], p[2 * k + 1] - p[2 * j + 1]]);
-                rho += m[j] * w_of(kind, r, 0.5 * (h[k] + h[j]));
-            }
-            rho
-        };
+        let fresh = state.fresh();
         let (mut checked, mut worst) = (0, 1.0f64);
         for &c in &fresh {
-            if successors[c] < 2 || walls[c] != 0.0 {
+            if state.successors[c] < 2 || state.walls[c] != 0.0 {
                 continue;
             }
             // E restricted to the fresh particles whose density x_c reaches.
@@ -181,7 +199,11 @@ fn each_child_moves_down_the_split_error_gradient() {
                 .copied()
                 .filter(|&k| (x[2 * k] - x[2 * c]).hypot(x[2 * k + 1] - x[2 * c + 1]) < reach)
                 .collect();
-            let error = |p: &[f64]| -> f64 { near.iter().map(|&k| (density(k, p) - target(k)).powi(2)).sum() };
+            let error = |p: &[f64]| -> f64 {
+                near.iter()
+                    .map(|&k| (state.density(k, p) - state.target(k)).powi(2))
+                    .sum()
+            };
             let eps = 1e-5 * h[c];
             let mut gradient = [0.0; 2];
             let mut p = x.clone();

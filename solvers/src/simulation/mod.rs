@@ -583,17 +583,22 @@ impl Simulation {
             self.pattern_correction_step()?;
         }
         if steps > 0 {
-            // The moved children, like advanced particles, back into a periodic box and out
-            // of the walls.
-            let b = self.backend.as_mut();
-            if self.scene.periodic.contains(&true) {
-                let d = &self.scene.domain;
-                KernelLaunch::new(&wrap_positions, &self.fluid)
-                    .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
-                    .run(b)?;
-            }
-            self.boundary.after_advance(b, &self.fluid)?;
+            // The moved children, like advanced particles.
+            self.wrap_and_keep_out()?;
         }
+        Ok(())
+    }
+
+    /// Moved particles back into a periodic box and out of the walls.
+    fn wrap_and_keep_out(&mut self) -> Result<(), SimulationError> {
+        let b = self.backend.as_mut();
+        if self.scene.periodic.contains(&true) {
+            let d = &self.scene.domain;
+            KernelLaunch::new(&wrap_positions, &self.fluid)
+                .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
+                .run(b)?;
+        }
+        self.boundary.after_advance(b, &self.fluid)?;
         Ok(())
     }
 
@@ -760,13 +765,8 @@ impl Simulation {
         KernelLaunch::new(&advance_position, &self.fluid)
             .real("dt", dt)
             .run(b)?;
-        if self.scene.periodic.contains(&true) {
-            let d = &self.scene.domain;
-            KernelLaunch::new(&wrap_positions, &self.fluid)
-                .vec("domain_center", std::array::from_fn(|k| 0.5 * (d.min[k] + d.max[k])))
-                .run(b)?;
-        }
-        self.boundary.after_advance(b, &self.fluid)?;
+        self.wrap_and_keep_out()?;
+        let b = self.backend.as_mut();
         if self.settling {
             self.fluid.fill(b, "v", adasph_runtime::ParamValue::Vec([0.0; 3]))?;
         }
