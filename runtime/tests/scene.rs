@@ -1020,6 +1020,11 @@ fn error_adaptivity_values() {
     );
     assert_error(&["boundary.method=sdf", "adaptivity.every=0"], "adaptivity.every", "0");
     assert_error(
+        &["boundary.method=sdf", "adaptivity.pattern_correction=1000"],
+        "adaptivity.pattern_correction",
+        "1000",
+    );
+    assert_error(
         &["boundary.method=sdf", "adaptivity.coarsening_supports=-2"],
         "adaptivity.coarsening_supports",
         "-2",

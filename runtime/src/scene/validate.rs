@@ -431,6 +431,9 @@ pub(super) fn validate(scene: &Scene, file: &str) -> Result<(), SceneError> {
     Ok(())
 }
 
+/// The most steps of the online pattern correction a scene may ask for.
+const MAX_PATTERN_CORRECTION: u32 = 100;
+
 /// The adaptivity keys: ranges, and the boundary method whose wall terms follow each
 /// particle's own support.
 fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) -> Result<(), SceneError> {
@@ -445,6 +448,15 @@ fn validate_adaptivity(c: &Checker, scene: &Scene, a: &super::AdaptivitySpec) ->
     c.non_negative("adaptivity.blend_viscosity", a.blend_viscosity)?;
     if let Some(d) = a.coarsening_distance {
         c.non_negative("adaptivity.coarsening_distance", d)?;
+    }
+    if a.pattern_correction > MAX_PATTERN_CORRECTION {
+        return Err(c.err(
+            "adaptivity.pattern_correction",
+            a.pattern_correction.to_string(),
+            format!(
+                "at most {MAX_PATTERN_CORRECTION} steps (each is a neighbour search; four remove most of the error)"
+            ),
+        ));
     }
     if let Some(k) = a.coarsening_supports {
         c.non_negative("adaptivity.coarsening_supports", k)?;
