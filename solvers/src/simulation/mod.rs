@@ -578,7 +578,7 @@ impl Simulation {
     /// error each step started from is kept (`pattern_correction_errors`). After it `rho`
     /// holds the unblended sum of the last correction step (the next step sums it anew).
     fn correct_split_patterns(&mut self) -> Result<(), SimulationError> {
-        let steps = self.adaptivity.as_ref().map_or(0, Adaptivity::correction_steps);
+        let steps = self.correction_steps();
         for _ in 0..steps {
             self.pattern_correction_step()?;
         }
@@ -587,6 +587,11 @@ impl Simulation {
             self.wrap_and_keep_out()?;
         }
         Ok(())
+    }
+
+    /// Steps of the online pattern correction after a pass that splits (0 without it).
+    fn correction_steps(&self) -> u32 {
+        self.adaptivity.as_ref().map_or(0, Adaptivity::correction_steps)
     }
 
     /// Moved particles back into a periodic box and out of the walls.
@@ -607,7 +612,7 @@ impl Simulation {
     /// (field `pattern_shift`). The step runs `adaptivity.pattern_correction` of them after a
     /// pass that splits; a test can run one more. A no-op without the correction.
     pub fn pattern_correction_step(&mut self) -> Result<(), SimulationError> {
-        if self.adaptivity.as_ref().is_none_or(|a| a.correction_steps() == 0) {
+        if self.correction_steps() == 0 {
             return Ok(());
         }
         let (nb, _) = self.sum_density()?;
@@ -626,7 +631,7 @@ impl Simulation {
     /// correction lowers. Meaningful after a step that split, before the next; `None` without
     /// the correction.
     pub fn split_density_error(&mut self) -> Result<Option<f64>, SimulationError> {
-        if self.adaptivity.as_ref().is_none_or(|a| a.correction_steps() == 0) {
+        if self.correction_steps() == 0 {
             return Ok(None);
         }
         self.sum_density()?;
