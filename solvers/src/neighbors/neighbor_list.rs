@@ -115,7 +115,8 @@ pub fn offset_gap_squared(o: u32, below: Real, above: Real) -> Real {
 /// One candidate pass over the cells around each particle's cell (particle i is in cell
 /// `run_rank[i] + run_start[i] - 1`): counts its neighbours into `count` and writes them to
 /// `list`: from `offsets[i]` on when `write_list == 1`, else the first `width` of them to the
-/// row `i width ..` (a count over `width` tells the host that the rows do not suffice).
+/// row `i (width + 1) ..`, whose last slot is a spill (a count over `width` tells the host
+/// that the rows do not suffice).
 /// A cell whose box is at least sqrt(`reach_squared`) (>= every h_ij) away from x_i is
 /// skipped: with x_i uniform in its cell and the reach one cell, a corner cell with
 /// probability 1 - pi/6 and an edge cell with 1 - pi/4, 6.4 of the 27 cells in 3-D on
@@ -146,7 +147,7 @@ pub fn neighbor_pass(
 ) {
     let stride = select(DIM == 2, 9u32, 27u32);
     let row = (run_rank[i] + run_start[i] - 1u32) * stride;
-    let mut base = i * width;
+    let mut base = i * (width + 1u32);
     if write_list == 1 {
         base = offsets[i];
     }
@@ -170,26 +171,43 @@ pub fn neighbor_pass(
         if gap >= reach_squared {
             continue;
         }
-        if uniform_support > 0.0 {
-            // 0.5 (h + h) == h exactly: the same test as below.
+        let begin = cell_begin[cell];
+        let end = cell_begin[cell + 1];
+        if write_list == 0 {
+            // Rows: every candidate is stored, at the slot after the accepted ones (a spill
+            // slot past the `width` entries catches the rest), so the loop has no accept
+            // branch: about a fifth of the candidates are accepted, in no predictable order.
+            if uniform_support > 0.0 {
+                // 0.5 (h + h) == h exactly: the same test as below.
+                let h2 = uniform_support * uniform_support;
+                for j in begin..end {
+                    let r = min_image(xi - target_x[j], period);
+                    list[base + min(found, width)] = j;
+                    found += select(dot(r, r) < h2, 1u32, 0u32);
+                }
+            } else {
+                for j in begin..end {
+                    let r = min_image(xi - target_x[j], period);
+                    let hij = 0.5 * (hi + target_h[j]);
+                    list[base + min(found, width)] = j;
+                    found += select(dot(r, r) < hij * hij, 1u32, 0u32);
+                }
+            }
+        } else if uniform_support > 0.0 {
             let h2 = uniform_support * uniform_support;
-            for j in cell_begin[cell]..cell_begin[cell + 1] {
+            for j in begin..end {
                 let r = min_image(xi - target_x[j], period);
                 if dot(r, r) < h2 {
-                    if write_list == 1 || found < width {
-                        list[base + found] = j;
-                    }
+                    list[base + found] = j;
                     found += 1;
                 }
             }
         } else {
-            for j in cell_begin[cell]..cell_begin[cell + 1] {
+            for j in begin..end {
                 let r = min_image(xi - target_x[j], period);
                 let hij = 0.5 * (hi + target_h[j]);
                 if dot(r, r) < hij * hij {
-                    if write_list == 1 || found < width {
-                        list[base + found] = j;
-                    }
+                    list[base + found] = j;
                     found += 1;
                 }
             }
@@ -209,7 +227,7 @@ pub fn compact_neighbors(
     list: Scatter<u32>,
 ) {
     let base = offsets[i];
-    let row = i * width;
+    let row = i * (width + 1u32);
     for k in 0..count[i] {
         list[base + k] = rows[row + k];
     }
@@ -377,9 +395,10 @@ impl NeighborList {
             0
         };
         let rows = if width > 0 {
-            self.rows.ensure(backend, ElemType::U32, n * width)?
+            self.rows.ensure(backend, ElemType::U32, n * (width + 1))?
         } else {
-            self.dummy_rows.ensure(backend, ElemType::U32, 1)?
+            // Count only: each particle's spill slot is all its row.
+            self.dummy_rows.ensure(backend, ElemType::U32, n)?
         };
         let grid = cells.grid().expect("checked above");
         // Every h_ij is at most the cell size; the margin covers the f32 rounding of the
