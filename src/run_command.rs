@@ -1,6 +1,9 @@
 //! `adasph run`: a scene to output files, with a progress bar and a summary.
 
-use adasph_runtime::output::{Checkpoint, Picture, STEP_COLUMNS, StatsWriter, VtkArray, VtkSeries, render_picture};
+use adasph_runtime::output::{
+    Checkpoint, Picture, STEP_COLUMNS, StatsWriter, VtkArray, VtkSeries, clear_frames_from, clear_previous_run,
+    render_picture,
+};
 use adasph_runtime::scene::Scene;
 use adasph_runtime::{BackendSelector, HostData};
 use adasph_solvers::simulation::{Simulation, StepStats};
@@ -121,7 +124,13 @@ pub fn run(o: RunOptions) -> Result<(), String> {
         sim.restore(&checkpoint).map_err(|e| e.to_string())?;
         stats = StatsWriter::resume(&stats_path, STEP_COLUMNS, checkpoint.step as f64).map_err(|e| e.to_string())?;
         series = VtkSeries::resume(&out, "frame", sim.time()).map_err(|e| e.to_string())?;
+        // Frames of an earlier run after the checkpoint are no longer listed: remove them.
+        let kept = (sim.time() / frame_dt + 1e-9).floor() as usize + 1;
+        clear_frames_from(&out, "frame", kept).map_err(|e| e.to_string())?;
     } else {
+        // Only now that the scene has loaded and the simulation is set up: a bad command
+        // leaves an earlier run's files as they were.
+        clear_previous_run(&out, "frame").map_err(|e| e.to_string())?;
         stats = StatsWriter::create(&stats_path, STEP_COLUMNS).map_err(|e| e.to_string())?;
         series = VtkSeries::new(&out, "frame");
         if vtk {

@@ -4,7 +4,8 @@
 use adasph_runtime::HostData;
 use adasph_runtime::output::{
     CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, OutputError, Picture, STEP_COLUMNS, StatsWriter, VtkArray,
-    VtkSeries, read_pvd, read_stats, render_picture, render_png, viridis, write_pvd, write_vtu,
+    VtkSeries, clear_frames_from, clear_previous_run, read_pvd, read_stats, render_picture, render_png, viridis,
+    write_pvd, write_vtu,
 };
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -1029,4 +1030,59 @@ fn checkpoint_wrong_magic_version_or_damage_is_a_clear_error() {
     let err = sample_checkpoint().write(&missing).unwrap_err();
     assert!(matches!(err, OutputError::Io { .. }), "{err}");
     assert_names_file(&err, &missing);
+}
+
+#[test]
+fn a_new_run_clears_only_the_files_of_an_earlier_run() {
+    let dir = scratch("clear-previous-run");
+    let earlier = [
+        "stats.csv",
+        "checkpoint.bin",
+        "final.png",
+        "frame.pvd",
+        "frame_00000.vtu",
+        "frame_00041.vtu",
+        "frame_00041.png",
+        "frame_123456.vtu",
+    ];
+    let others = [
+        "scene.json",
+        "frame_0001.vtu",
+        "frame_00001.vtu.bak",
+        "frame_0000x.vtu",
+        "other_00001.vtu",
+        "frame.pvd.old",
+        "notes.txt",
+    ];
+    for name in earlier.iter().chain(&others) {
+        fs::write(dir.join(name), b"x").unwrap();
+    }
+    fs::create_dir(dir.join("frame_00002.vtu")).unwrap();
+    assert_eq!(clear_previous_run(&dir, "frame").unwrap(), earlier.len());
+    let mut left: Vec<String> = others.iter().map(|s| s.to_string()).collect();
+    left.push("frame_00002.vtu".into());
+    left.sort();
+    assert_eq!(listing(&dir), left);
+    // Nothing left to remove; a missing folder has nothing either.
+    assert_eq!(clear_previous_run(&dir, "frame").unwrap(), 0);
+    assert_eq!(clear_previous_run(dir.join("missing"), "frame").unwrap(), 0);
+}
+
+#[test]
+fn a_resume_clears_the_frames_after_its_checkpoint() {
+    let dir = scratch("clear-frames-from");
+    for k in 0..6 {
+        fs::write(dir.join(format!("frame_{k:05}.vtu")), b"x").unwrap();
+        fs::write(dir.join(format!("frame_{k:05}.png")), b"x").unwrap();
+    }
+    for name in ["frame.pvd", "checkpoint.bin", "stats.csv"] {
+        fs::write(dir.join(name), b"x").unwrap();
+    }
+    assert_eq!(clear_frames_from(&dir, "frame", 4).unwrap(), 4);
+    let mut expect: Vec<String> = (0..4)
+        .flat_map(|k| [format!("frame_{k:05}.png"), format!("frame_{k:05}.vtu")])
+        .collect();
+    expect.extend(["checkpoint.bin", "frame.pvd", "stats.csv"].map(String::from));
+    expect.sort();
+    assert_eq!(listing(&dir), expect);
 }

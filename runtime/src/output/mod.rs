@@ -5,7 +5,8 @@
 //! - [`write_vtu`], [`write_pvd`], [`VtkSeries`]: VTK XML frames (`.vtu`) and their ParaView
 //!   collection (`.pvd`);
 //! - [`render_png`], [`render_picture`]: a PNG picture of the particles coloured by a value;
-//! - [`Checkpoint`]: a bit-exact binary snapshot to resume a run from.
+//! - [`Checkpoint`]: a bit-exact binary snapshot to resume a run from;
+//! - [`clear_previous_run`], [`clear_frames_from`]: a new run into a used folder starts clean.
 //!
 //! Every whole file is written to a temporary name in its own folder and renamed into place,
 //! so neither bad input nor a failure half-way ever leaves a damaged file under the final
@@ -14,11 +15,13 @@
 
 mod checkpoint;
 mod picture;
+mod run_folder;
 mod stats;
 mod vtk;
 
 pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, CheckpointSet};
 pub use picture::{Picture, render_picture, render_png, viridis};
+pub use run_folder::{clear_frames_from, clear_previous_run};
 pub use stats::{STEP_COLUMNS, StatsWriter, format_value, read_stats};
 pub use vtk::{VtkArray, VtkSeries, read_pvd, write_pvd, write_vtu};
 
