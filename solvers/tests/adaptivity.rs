@@ -878,3 +878,107 @@ fn the_adaptive_double_dam_break_keeps_its_mass_and_energy_bound_in_3d() {
         );
     }
 }
+
+/// (momentum, kinetic energy) in f64, and the velocities.
+fn momentum_energy(set: &ParticleSet, b: &mut dyn Backend) -> ([f64; 2], f64, Vec<f64>) {
+    let m = real(set, b, "m");
+    let v = real(set, b, "v");
+    let (mut p, mut e) = ([0.0; 2], 0.0);
+    for k in 0..m.len() {
+        p[0] += m[k] * v[2 * k];
+        p[1] += m[k] * v[2 * k + 1];
+        e += 0.5 * m[k] * (v[2 * k] * v[2 * k] + v[2 * k + 1] * v[2 * k + 1]);
+    }
+    (p, e, v)
+}
+
+#[test]
+fn light_particles_beside_light_ones_are_carried_without_growing_oscillations() {
+    for sel in BackendSelector::ALL {
+        let sizing = RegionSizing {
+            split_x: 1e9,
+            left_ratio: 1.0,
+            right_ratio: 1.0,
+        };
+        let Some(mut s) = setup(sel, 12, 12, Box::new(sizing)) else {
+            continue;
+        };
+        let b = s.backend.as_mut();
+        // A 4 x 4 block of drained particles (0.06 and 0.17 of the lattice mass, their
+        // supports kept, as in the dam break onto a sphere at alpha = 1000) moving in a
+        // checkerboard of +-1 m/s against the lattice's flow: each light particle's
+        // neighbours move against it.
+        let n = s.fluid.len();
+        let mut m = vec![s.mass; n];
+        let mut v = real(&s.fluid, b, "v");
+        let mut light = Vec::new();
+        for j in 4..8 {
+            for i in 4..8 {
+                let k = j * 12 + i;
+                let sign = if (i + j) % 2 == 0 { 1.0 } else { -1.0 };
+                m[k] = s.mass * if sign > 0.0 { 0.06 } else { 0.17 };
+                v[2 * k] += sign;
+                light.push((k, sign));
+            }
+        }
+        s.fluid.upload(b, "m", &HostData::Real(m)).unwrap();
+        s.fluid.upload(b, "v", &HostData::Vec(v)).unwrap();
+        // A lattice particle of support h weighs support_mass_density h^2: weight 1.
+        let support_mass_density = s.mass / (s.h * s.h);
+        let nb = s.search.update(b, &mut s.fluid).unwrap();
+        // The search sorts the set: find the block again by position.
+        let x = real(&s.fluid, b, "x");
+        let at = |i: usize, j: usize| {
+            (0..n)
+                .find(|&k| {
+                    (x[2 * k] - (i as f64 + 0.5) * SPACING).abs() < 1e-6
+                        && (x[2 * k + 1] - (j as f64 + 0.5) * SPACING).abs() < 1e-6
+                })
+                .unwrap()
+        };
+        let block: Vec<(usize, f64)> = light.iter().map(|&(k, sign)| (at(k % 12, k / 12), sign)).collect();
+        let far = at(0, 11);
+        let (p0, e0, v0) = momentum_energy(&s.fluid, b);
+        // The block's checkerboard mode: the mean of sign * (v_x - v_x of the lattice flow).
+        let mode = |v: &[f64]| {
+            block
+                .iter()
+                .map(|&(k, sign)| sign * (v[2 * k] - v0[2 * k] + sign))
+                .sum::<f64>()
+                / block.len() as f64
+        };
+        let mut last_mode = mode(&v0);
+        let mut last_energy = e0;
+        assert!((last_mode - 1.0).abs() < 1e-6, "{sel}: {last_mode}");
+        let tol = tolerance(sel);
+        for step in 0..10 {
+            s.adaptivity
+                .carry_draining(b, &s.fluid, nb, support_mass_density)
+                .unwrap();
+            let (p, e, v) = momentum_energy(&s.fluid, b);
+            for a in 0..2 {
+                assert!(
+                    (p[a] - p0[a]).abs() <= 10.0 * tol * p0[a].abs().max(1e-3),
+                    "{sel}: step {step} momentum {p0:?} -> {p:?}"
+                );
+            }
+            // A pair exchange only dissipates: the kinetic energy never grows.
+            assert!(
+                e <= last_energy * (1.0 + tol),
+                "{sel}: step {step} energy {last_energy} -> {e}"
+            );
+            // The mode decays and never reverses (the earlier carry flipped and grew it).
+            let now = mode(&v);
+            assert!(
+                now >= -tol && now < last_mode,
+                "{sel}: step {step} mode {last_mode} -> {now}"
+            );
+            // Particles with no light neighbour keep their velocity exactly.
+            assert_eq!((v[2 * far], v[2 * far + 1]), (v0[2 * far], v0[2 * far + 1]), "{sel}");
+            last_mode = now;
+            last_energy = e;
+        }
+        assert!(last_mode < 0.2, "{sel}: mode {last_mode} after 10 carries");
+        eprintln!("{sel}: checkerboard mode 1 -> {last_mode:.4}, energy {e0:.6} -> {last_energy:.6}");
+    }
+}

@@ -27,7 +27,7 @@ use adasph_runtime::{
 use blending::{apply_blend_density, blend_decay, blend_viscosity, blending_count, start_split_blend};
 use classify::{MERGE_BELOW, SHARE_ABOVE, SPLIT_ABOVE, class_count, classify_particles};
 use commit::{SUPPORT_MASS_FLOOR, adapt_commit_mass, max_mass, min_mass, relax_support};
-use draining::{drain_momentum, drain_velocity_change, light_count};
+use draining::{drain_apply, drain_velocity_change, drain_weight_sum, light_count};
 use merge::merge_select;
 use pattern_correction::{apply_pattern_shift, pattern_correction_step, record_hidden_jump, split_density_error_sum};
 use redistribute::{
@@ -88,8 +88,9 @@ pub const KERNELS: &[&KernelMeta] = &[
     &blend_viscosity,
     &blend_decay,
     &blending_count,
+    &drain_weight_sum,
     &drain_velocity_change,
-    &drain_momentum,
+    &drain_apply,
     &light_count,
     &min_mass,
     &max_mass,
@@ -257,8 +258,8 @@ impl Adaptivity {
         Ok(())
     }
 
-    /// After the pressure solve: draining particles take their neighbours' velocity
-    /// (draining.rs); `support_mass_density` is the pressure solvers' (`own_pressure_weight`).
+    /// After the pressure solve: draining particles are carried by their neighbours
+    /// (draining.rs, a pair exchange); `support_mass_density` is the pressure solvers' (`own_pressure_weight`).
     /// Skipped when no particle is light enough to be carried.
     pub fn carry_draining(
         &self,
@@ -275,13 +276,14 @@ impl Adaptivity {
         if light == 0 {
             return Ok(());
         }
+        KernelLaunch::new(&drain_weight_sum, fluid)
+            .neighbors(None, neighbors)
+            .run(backend)?;
         KernelLaunch::new(&drain_velocity_change, fluid)
             .neighbors(None, neighbors)
             .real("support_mass_density", support_mass_density)
             .run(backend)?;
-        KernelLaunch::new(&drain_momentum, fluid)
-            .neighbors(None, neighbors)
-            .run(backend)?;
+        KernelLaunch::new(&drain_apply, fluid).run(backend)?;
         Ok(())
     }
 
