@@ -213,6 +213,17 @@ fn stats_resume_drops_rows_after_the_checkpoint_and_a_cut_off_row() {
         "read_stats skips the cut-off row"
     );
 
+    // A resume into a new folder starts the file.
+    let fresh = scratch("stats_resume_new").join("stats.csv");
+    StatsWriter::resume(&fresh, &["step", "time"], 3.0)
+        .unwrap()
+        .write_row(&[4.0, 0.4])
+        .unwrap();
+    assert_eq!(
+        read_stats(&fresh).unwrap(),
+        (vec!["step".to_string(), "time".to_string()], vec![vec![4.0, 0.4]])
+    );
+
     let err = StatsWriter::resume(&path, &["step", "t"], 3.0).unwrap_err();
     assert!(matches!(err, OutputError::ColumnMismatch { .. }), "{err}");
     let mut w = StatsWriter::resume(&path, &["step", "time"], 3.0).unwrap();

@@ -98,9 +98,13 @@ impl StatsWriter {
     /// Resumes a file after a restart from a checkpoint: the header must be `columns`; rows
     /// whose first column is greater than `last` (written after the checkpoint by the run
     /// that stopped) and an incomplete last row are dropped, by rewriting the file whole;
-    /// new rows go after the kept ones.
+    /// new rows go after the kept ones. Without a file (a resume into a new folder) it starts
+    /// one, as [`StatsWriter::create`].
     pub fn resume(path: impl AsRef<Path>, columns: &[&str], last: f64) -> Result<StatsWriter, OutputError> {
         let path = path.as_ref();
+        if !path.exists() {
+            return Self::create(path, columns);
+        }
         let parsed = parse_file(path)?;
         expect_columns(path, &parsed.columns, columns)?;
         let keep = parsed.rows.iter().take_while(|row| row[0] <= last).count();
