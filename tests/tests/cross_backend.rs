@@ -236,8 +236,8 @@ fn brute_force(p: &Particles) -> Vec<Vec<u32>> {
         .collect()
 }
 
-/// One launch of `neighbor_pass`: the candidate pass into rows of `width` when
-/// `offsets_and_list` is `None`, else the list pass.
+/// One launch of `neighbor_pass`: the candidate pass into rows of `width` entries and a
+/// spill slot (stride `width + 1`) when `offsets_and_list` is `None`, else the list pass.
 #[allow(clippy::too_many_arguments)]
 fn neighbor_pass_launch(
     backend: &mut dyn Backend,
@@ -488,7 +488,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     let tables = [run_start, run_rank, cell_begin, around];
     let count = alloc_u32(backend, n);
     let width = 256u32;
-    let rows = alloc_u32(backend, n * width as usize);
+    let rows = alloc_u32(backend, n * (width as usize + 1));
     neighbor_pass_launch(backend, &set, &grid, 0.0, tables, cells, width, count, rows, None);
     let counts = download_u32(backend, count)[..n].to_vec();
     out.ints("neighbor_pass.count (candidate pass)", &counts);
@@ -549,7 +549,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         let keep = counts[i].min(narrow) as usize;
         let from = offs[i] as usize;
         assert_eq!(
-            rows_v[i * narrow as usize..][..keep],
+            rows_v[i * (narrow as usize + 1)..][..keep],
             lst[from..from + keep],
             "{sel}: narrow row of {i}"
         );
@@ -576,7 +576,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         ..sp.clone()
     });
     for (i, want) in brute_uniform.iter().enumerate() {
-        let mut got = uniform_rows[i * width as usize..][..uniform_counts[i] as usize].to_vec();
+        let mut got = uniform_rows[i * (width as usize + 1)..][..uniform_counts[i] as usize].to_vec();
         got.sort();
         assert_eq!(
             &got, want,
