@@ -113,6 +113,8 @@ pub fn run(o: RunOptions) -> Result<(), String> {
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let end = scene.time.end;
     let frame_dt = 1.0 / scene.output.frame_rate;
+    // The frame at or before time t: 0 at the start, the last frame on a resume.
+    let frame_at = |t: f64| (t / frame_dt + 1e-9).floor() as usize;
     let (vtk, png, checkpoint_every) = (scene.output.vtk, scene.output.png, scene.output.checkpoint_every_frames);
     let png_frames = scene.output.png_frames;
     let mut sim = Simulation::new(scene, o.backend).map_err(|e| e.to_string())?;
@@ -125,8 +127,7 @@ pub fn run(o: RunOptions) -> Result<(), String> {
         stats = StatsWriter::resume(&stats_path, STEP_COLUMNS, checkpoint.step as f64).map_err(|e| e.to_string())?;
         series = VtkSeries::resume(&out, "frame", sim.time()).map_err(|e| e.to_string())?;
         // Frames of an earlier run after the checkpoint are no longer listed: remove them.
-        let kept = (sim.time() / frame_dt + 1e-9).floor() as usize + 1;
-        clear_frames_from(&out, "frame", kept).map_err(|e| e.to_string())?;
+        clear_frames_from(&out, "frame", frame_at(sim.time()) + 1).map_err(|e| e.to_string())?;
     } else {
         // Only now that the scene has loaded and the simulation is set up: a bad command
         // leaves an earlier run's files as they were.
@@ -140,8 +141,7 @@ pub fn run(o: RunOptions) -> Result<(), String> {
             write_picture(&mut sim, &frame_picture_path(&out, 0))?;
         }
     }
-    // The frame at or before the current time: 0 at the start, the last frame on a resume.
-    let mut frame_index = (sim.time() / frame_dt + 1e-9).floor() as usize;
+    let mut frame_index = frame_at(sim.time());
     let mut next_frame = (sim.time() / frame_dt).floor() * frame_dt + frame_dt;
     let mut frames_written = 0u32;
 

@@ -37,6 +37,17 @@ struct RegionSizing {
     right_ratio: f64,
 }
 
+impl RegionSizing {
+    /// Every particle's target is its own mass: nothing adapts.
+    fn keep() -> Self {
+        RegionSizing {
+            split_x: 1e9,
+            left_ratio: 1.0,
+            right_ratio: 1.0,
+        }
+    }
+}
+
 impl SizingFunction for RegionSizing {
     fn name(&self) -> &'static str {
         "region"
@@ -381,12 +392,7 @@ fn splitting_places_children_by_the_pattern() {
 #[test]
 fn a_held_support_shrinks_gradually_to_that_of_its_mass() {
     for sel in BackendSelector::ALL {
-        let keep = RegionSizing {
-            split_x: 1e9,
-            left_ratio: 1.0,
-            right_ratio: 1.0,
-        };
-        let Some(mut s) = setup(sel, 8, 8, Box::new(keep)) else {
+        let Some(mut s) = setup(sel, 8, 8, Box::new(RegionSizing::keep())) else {
             continue;
         };
         let n = s.fluid.len();
@@ -895,12 +901,7 @@ fn momentum_energy(set: &ParticleSet, b: &mut dyn Backend) -> ([f64; 2], f64, Ve
 #[test]
 fn light_particles_beside_light_ones_are_carried_without_growing_oscillations() {
     for sel in BackendSelector::ALL {
-        let sizing = RegionSizing {
-            split_x: 1e9,
-            left_ratio: 1.0,
-            right_ratio: 1.0,
-        };
-        let Some(mut s) = setup(sel, 12, 12, Box::new(sizing)) else {
+        let Some(mut s) = setup(sel, 12, 12, Box::new(RegionSizing::keep())) else {
             continue;
         };
         let b = s.backend.as_mut();
