@@ -384,6 +384,9 @@ pub fn kernel_cpu(
     let mut outs = Vec::new();
     let mut out_init = Vec::new();
     let mut out_vals = Vec::new();
+    // Bindings the per-particle closure copies into its own locals: captured by reference,
+    // their slices and values would be reloaded from memory after every store in a loop.
+    let mut copied = Vec::new();
     for (idx, p) in k.params.iter().enumerate() {
         let name = &p.name;
         let getter = match (p.kind, p.ty) {
@@ -417,11 +420,20 @@ pub fn kernel_cpu(
                 out_init.push(quote!(let mut #out: #t = #init;));
                 out_vals.push(quote!(#out));
             }
+            // Local copies of the written views (see `OutCol::view`).
             Kind::PairOut => {
                 let col = col_ident(p);
-                bind.push(quote!(let #col = __ctx.#getter(#idx);));
+                bind.push(quote!(let #col = __ctx.#getter(#idx).view();));
+                copied.push(col);
             }
-            _ => bind.push(quote!(let #name = __ctx.#getter(#idx);)),
+            Kind::Scatter => {
+                bind.push(quote!(let #name = *__ctx.#getter(#idx);));
+                copied.push(name.clone());
+            }
+            _ => {
+                bind.push(quote!(let #name = __ctx.#getter(#idx);));
+                copied.push(name.clone());
+            }
         }
     }
     if outs.len() > 8 {
@@ -433,7 +445,9 @@ pub fn kernel_cpu(
     for s in 0..k.neighbor_sets.len() {
         let nb = format_ident!("__nb{}", s);
         bind.push(quote!(let #nb = __ctx.neighbor_list(#s);));
+        copied.push(nb);
     }
+    let rebind = quote!(#(let #copied = #copied;)* let __sdf = __sdf; let __n = __n;);
     let body = em.stmts(&k.body);
     let run = match (&k.reduce, &k.tail) {
         (Some((op, ty)), Some(tail)) => {
@@ -446,12 +460,13 @@ pub fn kernel_cpu(
                 _ => quote!(I32),
             };
             quote! {
-                let __r = __ctx.reduce(#identity, #combine, |i: u32| { #body #t });
+                let __r = __ctx.reduce(#identity, #combine, |i: u32| { #rebind #body #t });
                 #rt::Reduced::#wrap(__r)
             }
         }
         _ => quote! {
             __ctx.for_each_out((#(#outs,)*), |i: u32| {
+                #rebind
                 #(#out_init)*
                 #body
                 (#(#out_vals,)*)

@@ -29,6 +29,14 @@ pub struct OutCol<'a, T> {
     _life: PhantomData<&'a mut [T]>,
 }
 
+// A copy is another view of the same column, written under the same rules.
+impl<T> Clone for OutCol<'_, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for OutCol<'_, T> {}
+
 // SAFETY: an OutCol is only written through `for_each_out`, which visits every index once.
 unsafe impl<T: Send> Send for OutCol<'_, T> {}
 unsafe impl<T: Send> Sync for OutCol<'_, T> {}
@@ -46,6 +54,17 @@ impl<'a, T> OutCol<'a, T> {
     }
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+    /// A copy of the column's pointer and length, for a kernel body to keep in registers: a
+    /// store through a view reached by reference makes the compiler reload the view's fields
+    /// after every store (they might alias the stored element), two loads per pair.
+    #[inline(always)]
+    pub fn view(&self) -> OutCol<'a, T> {
+        OutCol {
+            ptr: self.ptr,
+            len: self.len,
+            _life: PhantomData,
+        }
     }
     /// The value at `i` before the launch (for `InOut`).
     ///
@@ -78,8 +97,11 @@ impl<'a, T> OutCol<'a, T> {
 }
 
 /// A `u32` array written at computed indices (race-free by construction: atomic stores).
+/// Copied into the kernel body (`Copy`), so that its slice stays in registers across stores.
+#[derive(Clone, Copy)]
 pub struct ScatterU32<'a>(pub &'a [AtomicU32]);
 /// An `i32` array written at computed indices.
+#[derive(Clone, Copy)]
 pub struct ScatterI32<'a>(pub &'a [AtomicI32]);
 
 impl ScatterU32<'_> {

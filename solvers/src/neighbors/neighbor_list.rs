@@ -147,10 +147,14 @@ pub fn neighbor_pass(
 ) {
     let stride = select(DIM == 2, 9u32, 27u32);
     let row = (run_rank[i] + run_start[i] - 1u32) * stride;
+    // The next slot to write, and the row's spill slot: the loops carry one index, not a
+    // count added to the row's start (fewer live values, no spills in the candidate loops).
     let mut base = i * (width + 1u32);
     if write_list == 1 {
         base = offsets[i];
     }
+    let spill = base + width;
+    let mut slot = base;
     let xi = x[i];
     let hi = h[i];
     let below_x = face_gap(xi, origin, cell_size, grid_max, 0u32, 0u32);
@@ -159,61 +163,73 @@ pub fn neighbor_pass(
     let above_y = face_gap(xi, origin, cell_size, grid_max, 1u32, 1u32);
     let below_z = face_gap(xi, origin, cell_size, grid_max, 2u32, 0u32);
     let above_z = face_gap(xi, origin, cell_size, grid_max, 2u32, 1u32);
-    let mut found = 0u32;
-    for c in 0..stride {
-        let cell = around[row + c];
-        if cell == cells {
-            continue;
-        }
-        let gap = offset_gap_squared(c % 3u32, below_x, above_x)
-            + offset_gap_squared((c / 3u32) % 3u32, below_y, above_y)
-            + offset_gap_squared(select(DIM == 2, 1u32, c / 9u32), below_z, above_z);
-        if gap >= reach_squared {
-            continue;
-        }
-        let begin = cell_begin[cell];
-        let end = cell_begin[cell + 1];
-        if write_list == 0 {
-            // Rows: every candidate is stored, at the slot after the accepted ones (a spill
-            // slot past the `width` entries catches the rest), so the loop has no accept
-            // branch: about a fifth of the candidates are accepted, in no predictable order.
-            if uniform_support > 0.0 {
-                // 0.5 (h + h) == h exactly: the same test as below.
-                let h2 = uniform_support * uniform_support;
-                for j in begin..end {
-                    let r = min_image(xi - target_x[j], period);
-                    list[base + min(found, width)] = j;
-                    found += select(dot(r, r) < h2, 1u32, 0u32);
-                }
-            } else {
-                for j in begin..end {
-                    let r = min_image(xi - target_x[j], period);
-                    let hij = 0.5 * (hi + target_h[j]);
-                    list[base + min(found, width)] = j;
-                    found += select(dot(r, r) < hij * hij, 1u32, 0u32);
-                }
+    // The cells in the order of `around` (x fastest); in 2-D the one z layer is the middle.
+    let z_first = select(DIM == 2, 1u32, 0u32);
+    let z_end = select(DIM == 2, 2u32, 3u32);
+    for oz in z_first..z_end {
+        let gap_z = offset_gap_squared(oz, below_z, above_z);
+        for oy in 0u32..3u32 {
+            let gap_y = offset_gap_squared(oy, below_y, above_y);
+            // A row out of reach without its x gap is out of reach with it (rounding is
+            // monotonic), so the test below decides as it would cell by cell.
+            if gap_y + gap_z >= reach_squared {
+                continue;
             }
-        } else if uniform_support > 0.0 {
-            let h2 = uniform_support * uniform_support;
-            for j in begin..end {
-                let r = min_image(xi - target_x[j], period);
-                if dot(r, r) < h2 {
-                    list[base + found] = j;
-                    found += 1;
+            for ox in 0u32..3u32 {
+                let gap = offset_gap_squared(ox, below_x, above_x) + gap_y + gap_z;
+                if gap >= reach_squared {
+                    continue;
                 }
-            }
-        } else {
-            for j in begin..end {
-                let r = min_image(xi - target_x[j], period);
-                let hij = 0.5 * (hi + target_h[j]);
-                if dot(r, r) < hij * hij {
-                    list[base + found] = j;
-                    found += 1;
+                let cell = around[row + (oz - z_first) * 9u32 + oy * 3u32 + ox];
+                if cell == cells {
+                    continue;
+                }
+                let begin = cell_begin[cell];
+                let end = cell_begin[cell + 1];
+                if write_list == 0 {
+                    // Rows: every candidate is stored, at the slot after the accepted ones (the
+                    // spill slot past the `width` entries catches the rest), so the loop has
+                    // no accept branch: about a fifth of the candidates are accepted, in no
+                    // predictable order.
+                    if uniform_support > 0.0 {
+                        // 0.5 (h + h) == h exactly: the same test as below.
+                        let h2 = uniform_support * uniform_support;
+                        for j in begin..end {
+                            let r = min_image(xi - target_x[j], period);
+                            list[min(slot, spill)] = j;
+                            slot += select(dot(r, r) < h2, 1u32, 0u32);
+                        }
+                    } else {
+                        for j in begin..end {
+                            let r = min_image(xi - target_x[j], period);
+                            let hij = 0.5 * (hi + target_h[j]);
+                            list[min(slot, spill)] = j;
+                            slot += select(dot(r, r) < hij * hij, 1u32, 0u32);
+                        }
+                    }
+                } else if uniform_support > 0.0 {
+                    let h2 = uniform_support * uniform_support;
+                    for j in begin..end {
+                        let r = min_image(xi - target_x[j], period);
+                        if dot(r, r) < h2 {
+                            list[slot] = j;
+                            slot += 1u32;
+                        }
+                    }
+                } else {
+                    for j in begin..end {
+                        let r = min_image(xi - target_x[j], period);
+                        let hij = 0.5 * (hi + target_h[j]);
+                        if dot(r, r) < hij * hij {
+                            list[slot] = j;
+                            slot += 1u32;
+                        }
+                    }
                 }
             }
         }
     }
-    count[i] = found;
+    count[i] = slot - base;
 }
 
 /// Copy each particle's row (`neighbor_pass` with `write_list == 0`, no count over `width`)
