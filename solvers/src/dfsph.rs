@@ -8,32 +8,39 @@
 use crate::own_pressure::own_pressure_weight;
 use adasph_runtime::kernel;
 
-/// The DFSPH factor (Bender & Koschier 2017, eq. 9, with per-particle mass and the boundary
-/// gradient g_b): alpha_i = 1 / ((g_f + beta g_b) . (g_f + g_b) + sum_j m_i m_j |grad W_ij|^2),
-/// g_f = sum_j m_j grad W_ij; 0 for a particle without neighbours.
-///
-/// It reads grad W_ij per pair from the density pass (`fluid_density_gradients`), as do the
-/// solver iterations, and counts the neighbours well inside the support for the divergence
-/// solve.
+/// The density pass of DFSPH: `fluid_density_gradients` (rho_i, and grad W_ij per pair for
+/// the solver's loops and the Laplacian viscosity) with the DFSPH factor (Bender & Koschier
+/// 2017, eq. 9, with per-particle mass and the boundary gradient g_b) in the same loop:
+/// alpha_i = 1 / ((g_f + beta g_b) . (g_f + g_b) + sum_j m_i m_j |grad W_ij|^2),
+/// g_f = sum_j m_j grad W_ij; 0 for a particle without neighbours. It also counts the
+/// neighbours well inside the support for the divergence solve. One pass over the pairs
+/// instead of two (the factor's own pass was 5 % of the benchmark's time); the sums are
+/// the same, term for term.
 #[kernel]
-pub fn dfsph_factor(
+pub fn dfsph_density_factor(
     x: Field<Vec>,
     m: Field<Real>,
     h: Field<Real>,
+    boundary_density: Field<Real>,
     boundary_gradient: Field<Vec>,
-    grad_w_ij: Pair<Vec>,
     beta: Param<Real>,
     period: Param<Vec>,
+    rho: Out<Real>,
+    grad_w_ij: PairOut<Vec>,
     alpha: Out<Real>,
     close_neighbors: Out<u32>,
 ) {
+    let mut sum = boundary_density[i];
     let mut gf = vec_zero();
     let mut squares = 0.0;
     let mut count = 0u32;
     for j in neighbors() {
         let r = min_image(x[i] - x[j], period);
         let hij = 0.5 * (h[i] + h[j]);
-        let g = m[j] * grad_w_ij[j];
+        sum += m[j] * w(r, hij);
+        let grad = grad_w(r, hij);
+        grad_w_ij[j] = grad;
+        let g = m[j] * grad;
         gf += g;
         squares += m[i] / m[j] * dot(g, g);
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many
@@ -44,6 +51,7 @@ pub fn dfsph_factor(
             count += 1u32;
         }
     }
+    rho[i] = sum;
     let gb = boundary_gradient[i];
     let denominator = dot(gf + beta * gb, gf + gb) + squares;
     alpha[i] = select(denominator > 1e-9, 1.0 / max(denominator, 1e-9), 0.0);

@@ -37,7 +37,7 @@ pub fn kernels() -> Vec<&'static KernelMeta> {
         &fluid::escaped_count,
         &wcsph::tait_pressure,
         &wcsph::pressure_acceleration,
-        &dfsph::dfsph_factor,
+        &dfsph::dfsph_density_factor,
         &dfsph::dfsph_density_pressure,
         &dfsph::dfsph_divergence_pressure,
         &dfsph::accumulate_pressure,

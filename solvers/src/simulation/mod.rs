@@ -134,8 +134,15 @@ const CORE_KERNELS: &[&KernelMeta] = &[
 ];
 
 /// The kernels every fluid runs, with its density kernel.
-fn core_kernels(density: &'static KernelMeta) -> Vec<&'static KernelMeta> {
-    std::iter::once(density).chain(CORE_KERNELS.iter().copied()).collect()
+/// The core's kernels: the density pass, unless the solver brings its own (listed with the
+/// solver's kernels), and `CORE_KERNELS`.
+fn core_kernels(solver: &dyn PressureSolver, density: &'static KernelMeta) -> Vec<&'static KernelMeta> {
+    let own = solver.density_kernel().is_some();
+    (!own)
+        .then_some(density)
+        .into_iter()
+        .chain(CORE_KERNELS.iter().copied())
+        .collect()
 }
 
 /// The kernels of a scene with periodic axes.
@@ -183,8 +190,9 @@ pub struct Simulation {
     boundary: Box<dyn BoundaryModel>,
     solver: Box<dyn PressureSolver>,
     viscosity: Option<&'static KernelMeta>,
-    /// `fluid_density`, or `fluid_density_gradients` where a module reads grad W_ij per pair
-    /// (`pair_gradients` holds them).
+    /// The solver's own density pass (`PressureSolver::density_kernel`), else `fluid_density`,
+    /// or `fluid_density_gradients` where a module reads grad W_ij per pair (`pair_gradients`
+    /// holds them).
     density_kernel: &'static KernelMeta,
     pair_gradients: Option<Scratch>,
     adaptivity: Option<Adaptivity>,
@@ -299,9 +307,10 @@ impl Simulation {
         let viscosity = viscosity_kernel(scene.viscosity.kind);
         let pair_gradients =
             (solver.reads_pair_gradients() || scene.viscosity.kind == ViscosityKind::Laplacian).then(Scratch::default);
-        let density_kernel: &'static KernelMeta = match pair_gradients {
-            Some(_) => &fluid_density_gradients,
-            None => &fluid_density,
+        let density_kernel: &'static KernelMeta = match (solver.density_kernel(), &pair_gradients) {
+            (Some(k), _) => k,
+            (None, Some(_)) => &fluid_density_gradients,
+            (None, None) => &fluid_density,
         };
 
         let mut plan = FieldPlan::new("fluid");
@@ -313,7 +322,7 @@ impl Simulation {
         ] {
             plan.initialise(name, ty)?;
         }
-        plan.add_module("core", &core_kernels(density_kernel))?;
+        plan.add_module("core", &core_kernels(solver.as_ref(), density_kernel))?;
         plan.add_module(&format!("boundary ({})", boundary.name()), &boundary.fluid_kernels())?;
         plan.add_module(solver.name(), &solver.kernels())?;
         if let Some(k) = viscosity {
@@ -497,7 +506,10 @@ impl Simulation {
                     FluidSearch::MultiLevel(_) => crate::neighbors::MultiLevelSearch::KERNELS.to_vec(),
                 },
             ),
-            ("core".to_string(), core_kernels(self.density_kernel)),
+            (
+                "core".to_string(),
+                core_kernels(self.solver.as_ref(), self.density_kernel),
+            ),
             (
                 format!("boundary ({})", self.boundary.name()),
                 self.boundary.fluid_kernels(),
@@ -572,6 +584,9 @@ impl Simulation {
         let mut density = KernelLaunch::new(self.density_kernel, &self.fluid).neighbors(None, nb);
         if let Some(g) = grad_w_ij {
             density = density.buffer("grad_w_ij", g);
+        }
+        if self.solver.density_kernel().is_some() {
+            density = density.real("beta", self.solver.wall_pressure_factor());
         }
         density.run(self.backend.as_mut())?;
         Ok((nb, grad_w_ij))

@@ -53,6 +53,13 @@ pub trait PressureSolver: Send {
     fn prepare(&mut self, _ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
         Ok(SolveReport::default())
     }
+    /// Its own density pass, where it has one: a kernel that writes what
+    /// `fluid_density_gradients` writes (it is launched with the same bindings, and `beta`,
+    /// the wall pressure factor) and the solver's own per-particle terms, so that `prepare`
+    /// need not pass over the pairs again.
+    fn density_kernel(&self) -> Option<&'static KernelMeta> {
+        None
+    }
     /// Whether its kernels read the step's grad W_ij per pair (`StepContext::grad_w_ij`).
     fn reads_pair_gradients(&self) -> bool {
         false
@@ -257,7 +264,7 @@ impl PressureSolver for Dfsph {
     }
     fn kernels(&self) -> Vec<&'static KernelMeta> {
         vec![
-            &dfsph_factor,
+            &dfsph_density_factor,
             &dfsph_density_pressure,
             &dfsph_divergence_pressure,
             &accumulate_pressure,
@@ -309,12 +316,12 @@ impl PressureSolver for Dfsph {
         true
     }
 
+    /// The factor alpha comes with the density (`dfsph_density_factor`).
+    fn density_kernel(&self) -> Option<&'static KernelMeta> {
+        Some(&dfsph_density_factor)
+    }
+
     fn prepare(&mut self, ctx: &mut StepContext<'_>) -> Result<SolveReport, RuntimeError> {
-        KernelLaunch::new(&dfsph_factor, ctx.fluid)
-            .buffer("grad_w_ij", ctx.pair_gradients()?)
-            .real("beta", ctx.beta)
-            .neighbors(None, ctx.neighbors)
-            .run(&mut *ctx.backend)?;
         if ctx.dt_previous <= 0.0 {
             return Ok(SolveReport::default());
         }
