@@ -9,6 +9,77 @@ pub struct RustEmitter<'a> {
     pub rt: &'a TokenStream,
     pub params: &'a [Param],
     pub locals: &'a [LocalInfo],
+    /// The `neighbors()` loop variables: their loops check every list entry against the
+    /// fields read at it once, so those reads are unchecked (`ForNeighbors` below).
+    pub neighbor_vars: Vec<LocalId>,
+}
+
+/// Calls `f` on every expression of `stmts`, nested ones included.
+fn visit_stmts(stmts: &[Stmt], f: &mut impl FnMut(&Expr)) {
+    for s in stmts {
+        match s {
+            Stmt::Let { init, .. } => visit_expr(init, f),
+            Stmt::Assign { place, value, .. } => {
+                if let Place::Scatter(_, idx) = place {
+                    visit_expr(idx, f);
+                }
+                visit_expr(value, f);
+            }
+            Stmt::If { cond, then, els } => {
+                visit_expr(cond, f);
+                visit_stmts(then, f);
+                if let Some(e) = els {
+                    visit_stmts(e, f);
+                }
+            }
+            Stmt::ForNeighbors { body, .. } => visit_stmts(body, f),
+            Stmt::ForRange { start, end, body, .. } => {
+                visit_expr(start, f);
+                visit_expr(end, f);
+                visit_stmts(body, f);
+            }
+            Stmt::Break | Stmt::Continue => {}
+        }
+    }
+}
+
+fn visit_expr(e: &Expr, f: &mut impl FnMut(&Expr)) {
+    f(e);
+    match &e.kind {
+        ExprKind::Index(_, idx) => visit_expr(idx, f),
+        ExprKind::Unary(_, a) | ExprKind::Cast(a, _) | ExprKind::Paren(a) => visit_expr(a, f),
+        ExprKind::Binary(_, a, b) => {
+            visit_expr(a, f);
+            visit_expr(b, f);
+        }
+        ExprKind::Call(_, args) => args.iter().for_each(|a| visit_expr(a, f)),
+        _ => {}
+    }
+}
+
+/// Every `neighbors()` loop variable of `stmts`.
+pub fn neighbor_vars(stmts: &[Stmt]) -> Vec<LocalId> {
+    let mut vars = Vec::new();
+    fn walk(stmts: &[Stmt], vars: &mut Vec<LocalId>) {
+        for s in stmts {
+            match s {
+                Stmt::ForNeighbors { var, body, .. } => {
+                    vars.push(*var);
+                    walk(body, vars);
+                }
+                Stmt::ForRange { body, .. } => walk(body, vars),
+                Stmt::If { then, els, .. } => {
+                    walk(then, vars);
+                    if let Some(e) = els {
+                        walk(e, vars);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    walk(stmts, &mut vars);
+    vars
 }
 
 fn out_ident(p: &Param) -> syn::Ident {
@@ -120,7 +191,33 @@ impl RustEmitter<'_> {
                 let pair = pair_ident(*var);
                 let nb = format_ident!("__nb{}", set_index);
                 let b = self.stmts(body);
-                quote!(for (#pair, #name) in #nb.pairs(i) { #b })
+                // The fields read at the neighbour and the pair columns read at its pair: a
+                // check of the list's largest entry (`NeighborCsr::top`) and of the particle's
+                // range against their lengths makes the reads in the loop unchecked (a third
+                // of the instructions of a solver's pair loop).
+                let (mut fields, mut pairs) = (Vec::new(), Vec::new());
+                visit_stmts(body, &mut |e| match &e.kind {
+                    ExprKind::Index(k, idx)
+                        if self.params[*k].kind == Kind::Field
+                            && matches!(idx.kind, ExprKind::Local(v) if v == *var) =>
+                    {
+                        fields.push(*k)
+                    }
+                    ExprKind::PairRead(k, v) if v == var => pairs.push(*k),
+                    _ => {}
+                });
+                fields.sort_unstable();
+                fields.dedup();
+                pairs.sort_unstable();
+                pairs.dedup();
+                let fields = fields.iter().map(|k| &self.params[*k].name);
+                let pairs = pairs.iter().map(|k| &self.params[*k].name);
+                quote!({
+                    let (__lo, __hi) = #nb.range(i);
+                    #( #rt::cpu_launch::neighbors_within(#nb.top(), #fields.len()); )*
+                    #( #rt::cpu_launch::pairs_within(__hi, #pairs.len()); )*
+                    for (#pair, #name) in (__lo..__hi).zip(#nb.list[__lo..__hi].iter().copied()) { #b }
+                })
             }
             Stmt::ForRange { var, start, end, body } => {
                 let name = self.local(*var);
@@ -222,6 +319,13 @@ impl RustEmitter<'_> {
                         let n = out_ident(p);
                         quote_spanned!(span=> #n)
                     }
+                    Kind::Field if matches!(idx.kind, ExprKind::Local(v) if self.neighbor_vars.contains(&v)) => {
+                        let n = &p.name;
+                        let i = self.expr(idx);
+                        // SAFETY: the neighbour loop checked every entry of its range against
+                        // this field's length (`neighbors_within`).
+                        quote_spanned!(span=> (*unsafe { #n.get_unchecked((#i) as usize) }))
+                    }
                     _ => {
                         let n = &p.name;
                         let i = self.expr(idx);
@@ -232,7 +336,9 @@ impl RustEmitter<'_> {
             ExprKind::PairRead(k, var) => {
                 let n = &self.params[*k].name;
                 let pair = pair_ident(*var);
-                quote_spanned!(span=> #n[#pair])
+                // SAFETY: the pair lies in the loop's range, checked against this column's
+                // length (`pairs_within`).
+                quote_spanned!(span=> (*unsafe { #n.get_unchecked(#pair) }))
             }
             ExprKind::Unary(op, inner) => {
                 let s = self.expr(inner);
@@ -379,6 +485,7 @@ pub fn kernel_cpu(
         rt,
         params: &k.params,
         locals: &k.locals,
+        neighbor_vars: neighbor_vars(&k.body),
     };
     let mut bind = Vec::new();
     let mut outs = Vec::new();
@@ -547,6 +654,7 @@ pub fn func_cpu(f: &Func, rt: &TokenStream) -> TokenStream {
         rt,
         params: &[],
         locals: &f.locals,
+        neighbor_vars: Vec::new(),
     };
     let args = f.args.iter().map(|id| {
         let n = &f.locals[*id].name;

@@ -165,9 +165,40 @@ pub enum CpuArg<'a, S, const D: usize> {
 pub struct NeighborCsr<'a> {
     pub offsets: &'a [u32],
     pub list: &'a [u32],
+    /// One past the largest entry of the lists of particles `0..n` (0 for none; `usize::MAX`
+    /// where the offsets of `0..=n` are not a valid range of `list`).
+    top: usize,
 }
 
 impl<'a> NeighborCsr<'a> {
+    /// The lists of particles `0..n`. Their largest entry is found once here, so that a
+    /// generated neighbour loop checks the fields it reads once per launch
+    /// (`neighbors_within`) instead of at every pair.
+    pub fn new(offsets: &'a [u32], list: &'a [u32], n: usize) -> Self {
+        let valid =
+            offsets.len() > n && offsets[..=n].windows(2).all(|w| w[0] <= w[1]) && offsets[n] as usize <= list.len();
+        let top = if valid {
+            // Particle i's list lies in offsets[0]..offsets[n], the offsets being ordered.
+            let used = &list[offsets[0] as usize..offsets[n] as usize];
+            used.par_chunks(1 << 14)
+                .map(|c| c.iter().copied().max().map_or(0, |j| j as usize + 1))
+                .max()
+                .unwrap_or(0)
+        } else {
+            usize::MAX
+        };
+        NeighborCsr { offsets, list, top }
+    }
+    /// One past the largest neighbour index of the launch's particles (see `new`).
+    #[inline(always)]
+    pub fn top(&self) -> usize {
+        self.top
+    }
+    /// Particle `i`'s list range.
+    #[inline(always)]
+    pub fn range(&self, i: u32) -> (usize, usize) {
+        (self.offsets[i as usize] as usize, self.offsets[i as usize + 1] as usize)
+    }
     #[inline(always)]
     pub fn of(&self, i: u32) -> impl Iterator<Item = u32> + 'a {
         let a = self.offsets[i as usize] as usize;
@@ -181,6 +212,25 @@ impl<'a> NeighborCsr<'a> {
         let b = self.offsets[i as usize + 1] as usize;
         (a..b).zip(self.list[a..b].iter().copied())
     }
+}
+
+/// A neighbour loop reads a field of `len` elements at neighbours below `top`: out of range
+/// is the error a checked read would have raised (the backend reports the panic).
+#[inline(always)]
+pub fn neighbors_within(top: usize, len: usize) {
+    assert!(
+        top <= len,
+        "adasph: a neighbour index is past the {len} particles of a field it reads"
+    );
+}
+
+/// A neighbour loop reads a pair column of `len` elements at list positions below `hi`.
+#[inline(always)]
+pub fn pairs_within(hi: usize, len: usize) {
+    assert!(
+        hi <= len,
+        "adasph: the neighbour list runs past the {len} entries of a pair column"
+    );
 }
 
 /// Everything a generated CPU kernel sees.

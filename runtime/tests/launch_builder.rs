@@ -271,7 +271,7 @@ impl Backend for Mock {
             let cpu = CpuLaunch::<f64, 3> {
                 n: launch.n,
                 args,
-                neighbors: lists.iter().map(|(o, l)| NeighborCsr { offsets: o, list: l }).collect(),
+                neighbors: lists.iter().map(|(o, l)| NeighborCsr::new(o, l, launch.n)).collect(),
                 sph_kernel: self.sph,
                 sdf: &self.sdf,
                 periodic: false,

@@ -744,10 +744,7 @@ fn examples_compute_what_the_document_says() {
     // CSR lists, each including the particle itself.
     let off = [0u32, 2, 5, 7];
     let list = [0u32, 1, 0, 1, 2, 1, 2];
-    let nb = NeighborCsr {
-        offsets: &off,
-        list: &list,
-    };
+    let nb = NeighborCsr::new(&off, &list, off.len() - 1);
 
     // density: the sum includes j = i
     let mut rho = [0.0; 3];
@@ -773,10 +770,7 @@ fn examples_compute_what_the_document_says() {
     let mut rho2 = [7.0; 3];
     {
         let (boff, blist) = ([0u32, 0, 0, 0], []);
-        let bnb = NeighborCsr {
-            offsets: &boff,
-            list: &blist,
-        };
+        let bnb = NeighborCsr::new(&boff, &blist, boff.len() - 1);
         let xb: [V3; 0] = [];
         let psi: [f64; 0] = [];
         let ctx = launch(
@@ -875,7 +869,7 @@ fn examples_compute_what_the_document_says() {
                 CpuArg::Real(&[1000.0]),
                 CpuArg::VecOut(OutCol::new(&mut n)),
             ],
-            vec![NeighborCsr { offsets: &o, list: &l }],
+            vec![NeighborCsr::new(&o, &l, o.len() - 1)],
             &none,
         );
         (surface_normal.cpu_f64_3)(&ctx);
@@ -1005,10 +999,7 @@ fn pair_examples_compute_what_the_document_says() {
         pairs > 10 * n,
         "{pairs} pairs: the fixture should give every particle neighbours"
     );
-    let nb = NeighborCsr {
-        offsets: &off,
-        list: &list,
-    };
+    let nb = NeighborCsr::new(&off, &list, off.len() - 1);
 
     let spare = 5;
     let sentinel = v3(7.0, -7.0, 7.0);

@@ -148,7 +148,9 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         let mut neighbors = Vec::with_capacity(launch.neighbors.len());
         for nb in launch.neighbors {
             match (self.columns.get(&nb.offsets), self.columns.get(&nb.list)) {
-                (Some(Column::U32(offsets)), Some(Column::U32(list))) => neighbors.push(NeighborCsr { offsets, list }),
+                (Some(Column::U32(offsets)), Some(Column::U32(list))) => {
+                    neighbors.push(NeighborCsr::new(offsets, list, launch.n))
+                }
                 _ => {
                     return Err(bad(
                         kernel,
