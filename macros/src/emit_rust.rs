@@ -216,7 +216,7 @@ impl RustEmitter<'_> {
                     let (__lo, __hi) = #nb.range(i);
                     #( #rt::cpu_launch::neighbors_within(#nb.top(), #fields.len()); )*
                     #( #rt::cpu_launch::pairs_within(__hi, #pairs.len()); )*
-                    for (#pair, #name) in (__lo..__hi).zip(#nb.list[__lo..__hi].iter().copied()) { #b }
+                    for (#pair, #name) in (__lo..__hi).zip(#nb.list()[__lo..__hi].iter().copied()) { #b }
                 })
             }
             Stmt::ForRange { var, start, end, body } => {
@@ -527,10 +527,10 @@ pub fn kernel_cpu(
                 out_init.push(quote!(let mut #out: #t = #init;));
                 out_vals.push(quote!(#out));
             }
-            // Local copies of the written views (see `OutCol::view`).
+            // Local copies of the written views (`OutCol` and the scatter views are `Copy`).
             Kind::PairOut => {
                 let col = col_ident(p);
-                bind.push(quote!(let #col = __ctx.#getter(#idx).view();));
+                bind.push(quote!(let #col = *__ctx.#getter(#idx);));
                 copied.push(col);
             }
             Kind::Scatter => {

@@ -29,7 +29,9 @@ pub struct OutCol<'a, T> {
     _life: PhantomData<&'a mut [T]>,
 }
 
-// A copy is another view of the same column, written under the same rules.
+// A copy is another view of the same column, written under the same rules: a kernel body
+// keeps its own copy in registers (reached by reference, its pointer and length would be
+// reloaded after every store, which might alias them).
 impl<T> Clone for OutCol<'_, T> {
     fn clone(&self) -> Self {
         *self
@@ -54,17 +56,6 @@ impl<'a, T> OutCol<'a, T> {
     }
     pub fn is_empty(&self) -> bool {
         self.len == 0
-    }
-    /// A copy of the column's pointer and length, for a kernel body to keep in registers: a
-    /// store through a view reached by reference makes the compiler reload the view's fields
-    /// after every store (they might alias the stored element), two loads per pair.
-    #[inline(always)]
-    pub fn view(&self) -> OutCol<'a, T> {
-        OutCol {
-            ptr: self.ptr,
-            len: self.len,
-            _life: PhantomData,
-        }
     }
     /// The value at `i` before the launch (for `InOut`).
     ///
@@ -163,8 +154,9 @@ pub enum CpuArg<'a, S, const D: usize> {
 /// `list[offsets[i] .. offsets[i + 1]]`.
 #[derive(Clone, Copy)]
 pub struct NeighborCsr<'a> {
-    pub offsets: &'a [u32],
-    pub list: &'a [u32],
+    // Private: `top` must stay the bound of these two (generated code reads unchecked by it).
+    offsets: &'a [u32],
+    list: &'a [u32],
     /// One past the largest entry of the lists of particles `0..n` (0 for none; `usize::MAX`
     /// where the offsets of `0..=n` are not a valid range of `list`).
     top: usize,
@@ -193,6 +185,11 @@ impl<'a> NeighborCsr<'a> {
     #[inline(always)]
     pub fn top(&self) -> usize {
         self.top
+    }
+    /// The list, every particle's neighbours one after the other.
+    #[inline(always)]
+    pub fn list(&self) -> &'a [u32] {
+        self.list
     }
     /// Particle `i`'s list range.
     #[inline(always)]
