@@ -126,6 +126,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Every command's host loop runs on a worker of the CPU backend's pool.
+    adasph::backends::cpu::on_worker_thread(|| run(cli))
+}
+
+fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         None => run_command::run(run_command::RunOptions {
             scene: PathBuf::from(DEFAULT_SCENE),

@@ -167,20 +167,37 @@ impl<'a> NeighborCsr<'a> {
     /// generated neighbour loop checks the fields it reads once per launch
     /// (`neighbors_within`) instead of at every pair.
     pub fn new(offsets: &'a [u32], list: &'a [u32], n: usize) -> Self {
-        let valid =
-            offsets.len() > n && offsets[..=n].windows(2).all(|w| w[0] <= w[1]) && offsets[n] as usize <= list.len();
-        let top = if valid {
-            // Particle i's list lies in offsets[0]..offsets[n], the offsets being ordered.
-            let used = &list[offsets[0] as usize..offsets[n] as usize];
-            used.par_chunks(1 << 14)
-                .map(|c| largest(c).map_or(0, |j| j as usize + 1))
-                .max()
-                .unwrap_or(0)
-        } else {
-            usize::MAX
-        };
+        let top = Self::bound(offsets, list, n);
         NeighborCsr { offsets, list, top }
     }
+
+    /// What `new` finds: one past the largest entry of the lists of particles `0..n` (0 for
+    /// none), `usize::MAX` where the offsets of `0..=n` are not a valid range of `list`.
+    pub fn bound(offsets: &[u32], list: &[u32], n: usize) -> usize {
+        let valid =
+            offsets.len() > n && offsets[..=n].windows(2).all(|w| w[0] <= w[1]) && offsets[n] as usize <= list.len();
+        if !valid {
+            return usize::MAX;
+        }
+        // Particle i's list lies in offsets[0]..offsets[n], the offsets being ordered.
+        let used = &list[offsets[0] as usize..offsets[n] as usize];
+        used.par_chunks(1 << 14)
+            .map(|c| largest(c).map_or(0, |j| j as usize + 1))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// `new` with its bound found earlier: a backend whose lists stay unchanged over many
+    /// launches (a time step's solver iterations) scans each once.
+    ///
+    /// # Safety
+    /// `top` must be `NeighborCsr::bound(offsets, list, n)` of these very contents (a
+    /// backend keeping it must forget it when either buffer is written): generated code
+    /// reads fields at neighbours below it without bounds checks.
+    pub unsafe fn with_bound(offsets: &'a [u32], list: &'a [u32], top: usize) -> Self {
+        NeighborCsr { offsets, list, top }
+    }
+
     /// One past the largest neighbour index of the launch's particles (see `new`).
     #[inline(always)]
     pub fn top(&self) -> usize {

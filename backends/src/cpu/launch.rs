@@ -72,22 +72,51 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         self.validate(launch)?;
         self.pipelines
             .insert((kernel as *const KernelMeta as usize, self.sph_kernel));
+        let bounds = self.neighbor_bounds(launch)?;
 
         // Written columns leave the map for the call (validation guarantees that no other
-        // argument is bound to them) and always return to it afterwards.
+        // argument, neighbour lists included, is bound to them) and always return to it
+        // afterwards.
         let mut taken: Vec<(BufferId, Column<S, D>)> = Vec::new();
         for (p, a) in kernel.params.iter().zip(launch.args) {
             if let (true, LaunchArg::Buffer(id)) = (p.kind.writes(), a)
-                && let Some(col) = self.columns.remove(id)
+                && let Ok(col) = self.take(*id)
             {
                 taken.push((*id, col));
             }
         }
-        let result = self.call(launch, f, &mut taken);
+        let result = self.call(launch, f, &mut taken, &bounds);
         for (id, col) in taken {
             self.columns.insert(id, col);
         }
         result
+    }
+
+    /// Each neighbour list's `NeighborCsr::bound` for the launch's particles: kept from an
+    /// earlier launch while neither of its buffers was written, else found and kept.
+    fn neighbor_bounds(&mut self, launch: &Launch<'_>) -> Result<Vec<usize>, BackendError> {
+        let mut bounds = Vec::with_capacity(launch.neighbors.len());
+        for nb in launch.neighbors {
+            let key = (nb.offsets, nb.list, launch.n);
+            let bound = match self.list_bounds.get(&key) {
+                Some(&b) => b,
+                None => match (self.columns.get(&nb.offsets), self.columns.get(&nb.list)) {
+                    (Some(Column::U32(offsets)), Some(Column::U32(list))) => {
+                        let b = NeighborCsr::bound(offsets, list, launch.n);
+                        self.list_bounds.insert(key, b);
+                        b
+                    }
+                    _ => {
+                        return Err(bad(
+                            launch.kernel,
+                            format!("neighbour list {nb:?} is not a pair of u32 buffers"),
+                        ));
+                    }
+                },
+            };
+            bounds.push(bound);
+        }
+        Ok(bounds)
     }
 
     fn call(
@@ -95,6 +124,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         launch: &Launch<'_>,
         f: CpuKernelFn<S, D>,
         taken: &mut [(BufferId, Column<S, D>)],
+        bounds: &[usize],
     ) -> Result<ReduceValue, BackendError> {
         let kernel = launch.kernel;
         let mut written = taken.iter_mut();
@@ -146,10 +176,12 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             args.push(arg);
         }
         let mut neighbors = Vec::with_capacity(launch.neighbors.len());
-        for nb in launch.neighbors {
+        for (nb, &bound) in launch.neighbors.iter().zip(bounds) {
             match (self.columns.get(&nb.offsets), self.columns.get(&nb.list)) {
                 (Some(Column::U32(offsets)), Some(Column::U32(list))) => {
-                    neighbors.push(NeighborCsr::new(offsets, list, launch.n))
+                    // SAFETY: `neighbor_bounds` found `bound` for these buffers, and every
+                    // write to a column since then would have dropped it (`list_bounds`).
+                    neighbors.push(unsafe { NeighborCsr::with_bound(offsets, list, bound) })
                 }
                 _ => {
                     return Err(bad(
@@ -363,7 +395,9 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
                 ));
             }
             let offsets = &offsets[..=n];
-            if offsets.par_windows(2).any(|w| w[0] > w[1]) {
+            // Checked with the list's bound, unchanged since.
+            let known = self.list_bounds.contains_key(&(nb.offsets, nb.list, n));
+            if !known && offsets.par_windows(2).any(|w| w[0] > w[1]) {
                 return Err(bad(
                     kernel,
                     format!("{set}: the offsets buffer {:?} decreases", nb.offsets),

@@ -1,9 +1,12 @@
 //! The CPU backend: columns in host memory, kernels run by the rayon loops that `#[kernel]`
 //! generates, in `f32` or in `f64` (the accuracy reference), for 2-D or 3-D scenes.
 //!
-//! Threads come from rayon's global pool (its size follows `RAYON_NUM_THREADS`).
+//! Threads come from the current rayon pool (the global one's size follows
+//! `RAYON_NUM_THREADS`); a host loop runs fastest on one of its workers
+//! ([`on_worker_thread`]).
 
 mod column;
+mod host_thread;
 mod launch;
 mod scan;
 mod sort;
@@ -13,6 +16,7 @@ use adasph_runtime::{
     ReduceValue, Scalar, ScalarKind, SdfScene, SphKernelKind,
 };
 use column::{Column, PAR_MIN, gather_slice};
+pub use host_thread::on_worker_thread;
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
 
@@ -28,6 +32,11 @@ pub struct CpuBackend<S: Scalar, const D: usize> {
     sort_scratch: sort::SortScratch,
     /// Wall seconds and calls per kernel or primitive (see `Backend::operation_times`).
     times: HashMap<&'static str, (f64, u64)>,
+    /// Neighbour lists checked since their buffers were last written: (offsets, list,
+    /// particles) -> `NeighborCsr::bound`. A step's solver iterations launch a dozen pair
+    /// loops on one list; scanning it for each was 2 % of the benchmark's time. Every write
+    /// to a column goes through `column_mut` or `take`, which forget its entries.
+    list_bounds: HashMap<(BufferId, BufferId, usize), usize>,
 }
 
 impl<S: Scalar, const D: usize> Default for CpuBackend<S, D> {
@@ -46,6 +55,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             pipelines: HashSet::new(),
             sort_scratch: sort::SortScratch::default(),
             times: HashMap::new(),
+            list_bounds: HashMap::new(),
         }
     }
 
@@ -53,8 +63,24 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         self.columns.get(&id).ok_or(BackendError::UnknownBuffer(id))
     }
 
+    /// The column `id`, to be written.
     fn column_mut(&mut self, id: BufferId) -> Result<&mut Column<S, D>, BackendError> {
+        self.forget_bounds(id);
         self.columns.get_mut(&id).ok_or(BackendError::UnknownBuffer(id))
+    }
+
+    /// The column `id` out of the map, to be written and put back.
+    fn take(&mut self, id: BufferId) -> Result<Column<S, D>, BackendError> {
+        self.forget_bounds(id);
+        self.columns.remove(&id).ok_or(BackendError::UnknownBuffer(id))
+    }
+
+    /// Drop the neighbour-list bounds that rest on buffer `id`.
+    fn forget_bounds(&mut self, id: BufferId) {
+        if !self.list_bounds.is_empty() {
+            self.list_bounds
+                .retain(|&(offsets, list, _), _| offsets != id && list != id);
+        }
     }
 
     /// Check that `id` is a `u32` buffer of at least `n` elements.
@@ -127,7 +153,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             });
         }
         // The destination leaves the map while it is written.
-        let mut out = self.columns.remove(&dst).ok_or(BackendError::UnknownBuffer(dst))?;
+        let mut out = self.take(dst)?;
         let result = match (self.columns.get(&src), self.columns.get(&perm), &mut out) {
             (Some(Column::Real(s)), Some(Column::U32(p)), Column::Real(d)) => {
                 gather_slice(s, &p[..n], &mut d[..n]);
@@ -167,7 +193,8 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
                 "sort_by_key with keys and permutation in the same buffer {keys:?}"
             )));
         }
-        let mut perm_col = self.columns.remove(&perm).ok_or(BackendError::UnknownBuffer(perm))?;
+        let mut perm_col = self.take(perm)?;
+        self.forget_bounds(keys);
         let result = match (self.columns.get_mut(&keys), &mut perm_col) {
             (Some(Column::U32(k)), Column::U32(p)) => {
                 sort::sort_by_key(&mut k[..n], &mut p[..n], key_bits, &mut self.sort_scratch);
@@ -183,7 +210,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         self.check_u32(input, n)?;
         self.check_u32(output, n)?;
         if input == output {
-            let Some(Column::U32(data)) = self.columns.get_mut(&output) else {
+            let Ok(Column::U32(data)) = self.column_mut(output) else {
                 return Err(BackendError::UnknownBuffer(output));
             };
             let total = scan::exclusive_scan_in_place(&mut data[..n]);
@@ -192,10 +219,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             }
             return Ok(total);
         }
-        let mut out = self
-            .columns
-            .remove(&output)
-            .ok_or(BackendError::UnknownBuffer(output))?;
+        let mut out = self.take(output)?;
         let result = match (self.columns.get(&input), &mut out) {
             (Some(Column::U32(i)), Column::U32(o)) => {
                 let total = scan::exclusive_scan(&i[..n], &mut o[..n]);
@@ -262,6 +286,7 @@ impl<S: Scalar, const D: usize> Backend for CpuBackend<S, D> {
     }
 
     fn free(&mut self, id: BufferId) {
+        self.forget_bounds(id);
         self.columns.remove(&id);
     }
 
