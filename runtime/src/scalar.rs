@@ -66,7 +66,7 @@ pub trait Scalar:
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $kind:expr, $pi:expr) => {
+    ($t:ty, $kind:expr, $pi:expr, $int:ty, $integral:expr) => {
         impl Scalar for $t {
             const KIND: ScalarKind = $kind;
             const ZERO: Self = 0.0;
@@ -113,9 +113,18 @@ macro_rules! impl_scalar {
             fn powf(self, e: Self) -> Self {
                 <$t>::powf(self, e)
             }
+            /// Exact floor without the libm call that x86-64's baseline (no SSE4.1 `round`)
+            /// compiles `floor` to: a call in a kernel body spills every live float
+            /// register. Values of at least 2^mantissa are integers already; NaN and the
+            /// infinities return unchanged; the sign of zero is kept.
             #[inline(always)]
             fn floor(self) -> Self {
-                <$t>::floor(self)
+                if !(self.abs() < $integral) {
+                    return self;
+                }
+                let t = self as $int as $t;
+                let down = if t > self { t - 1.0 } else { t };
+                down.copysign(self)
             }
             #[inline(always)]
             fn min(self, o: Self) -> Self {
@@ -133,5 +142,6 @@ macro_rules! impl_scalar {
     };
 }
 
-impl_scalar!(f32, ScalarKind::F32, std::f32::consts::PI);
-impl_scalar!(f64, ScalarKind::F64, std::f64::consts::PI);
+// The integer type of the floor and 2^(mantissa bits), from which every value is integral.
+impl_scalar!(f32, ScalarKind::F32, std::f32::consts::PI, i32, 8_388_608.0);
+impl_scalar!(f64, ScalarKind::F64, std::f64::consts::PI, i64, 4_503_599_627_370_496.0);

@@ -40,9 +40,9 @@ pub fn dfsph_density_factor(
         sum += m[j] * w(r, hij);
         let grad = grad_w(r, hij);
         grad_w_ij[j] = grad;
-        gf += m[j] * grad;
-        // m_i m_j |grad W_ij|^2 = (m_i / m_j) |m_j grad W_ij|^2, without a division per pair.
-        squares += m[i] * m[j] * dot(grad, grad);
+        let g = m[j] * grad;
+        gf += g;
+        squares += m[i] / m[j] * dot(g, g);
         // Only neighbours well inside the support count: a lattice with h = 2 dx has many
         // pairs at exactly h_ij, which contribute nothing and whose listing f32 rounding
         // decides, so counting them would flip the divergence solve's threshold between

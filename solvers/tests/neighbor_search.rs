@@ -45,13 +45,33 @@ struct Outcome {
 }
 
 /// Run the search and compare with brute force on the (reordered) downloaded set.
-fn check(sel: BackendSelector, dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], h: &[f64]) -> Option<Outcome> {
+/// With `hash_only`, cells are looked up in the hash table even where the grid is small
+/// enough for the dense table.
+fn check(
+    sel: BackendSelector,
+    dim: u32,
+    (lo, hi): ([f64; 3], [f64; 3]),
+    x: &[f64],
+    h: &[f64],
+    hash_only: bool,
+) -> Option<Outcome> {
     let mut backend = test_backend(sel, dim)?;
     let b = backend.as_mut();
     let n = h.len();
     let mut set = make_set(b, x, h);
     let mut search = NeighborSearch::new(dim, lo, hi);
+    if hash_only {
+        search = search.hash_only();
+    }
     let NeighborBuffers { offsets, list } = search.update(b, &mut set).unwrap();
+    if let Some(grid) = search.cells().grid().filter(|_| n > 0) {
+        let small = grid.cell_count() <= adasph_solvers::neighbors::cell_structure::DENSE_CELLS_PER_PARTICLE * n;
+        assert_eq!(
+            search.cells().uses_dense_table(),
+            small && !hash_only,
+            "{sel}: the dense table is used where the grid is small"
+        );
+    }
     let xs = set.download(b, "x").unwrap().as_real().unwrap().to_vec();
     let hs = set.download(b, "h").unwrap().as_real().unwrap().to_vec();
     let offsets = download_u32(b, offsets);
@@ -135,16 +155,19 @@ fn check(sel: BackendSelector, dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], 
 
 fn on_all_backends(dim: u32, lo: [f64; 3], hi: [f64; 3], x: &[f64], h: &[f64], expect_pairs: Option<usize>) {
     for sel in BackendSelector::ALL {
-        if let Some(out) = check(sel, dim, lo, hi, x, h) {
-            if let Some(p) = expect_pairs {
-                assert_eq!(out.pairs, p, "{sel} {dim}-D: pair count");
+        for hash_only in [false, true] {
+            if let Some(out) = check(sel, dim, (lo, hi), x, h, hash_only) {
+                if let Some(p) = expect_pairs {
+                    assert_eq!(out.pairs, p, "{sel} {dim}-D: pair count");
+                }
+                eprintln!(
+                    "{sel} {dim}-D{}: {} particles, {} pairs, {} borderline",
+                    if hash_only { ", hash table only" } else { "" },
+                    h.len(),
+                    out.pairs,
+                    out.borderline_differences
+                );
             }
-            eprintln!(
-                "{sel} {dim}-D: {} particles, {} pairs, {} borderline",
-                h.len(),
-                out.pairs,
-                out.borderline_differences
-            );
         }
     }
 }

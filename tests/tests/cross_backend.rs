@@ -24,7 +24,9 @@ use adasph_runtime::{
 };
 use adasph_solvers::boundary::{BoundaryModel, ParticleBoundary, WallOptions};
 use adasph_solvers::density::density;
-use adasph_solvers::neighbors::cell_structure::{EMPTY_BUCKET, hash_cells, mark_runs, write_buckets, write_cells};
+use adasph_solvers::neighbors::cell_structure::{
+    EMPTY_BUCKET, hash_cells, mark_runs, write_buckets, write_cells, write_dense_cells,
+};
 use adasph_solvers::neighbors::grid::{cell_keys, max_support};
 use adasph_solvers::neighbors::neighbor_list::{compact_neighbors, max_count, neighbor_cells, neighbor_pass};
 use adasph_solvers::neighbors::{CellGrid, NeighborSearch};
@@ -446,6 +448,8 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         .buffer("cell_hash_sorted", hash)
         .buffer("cell_by_hash", by_hash)
         .buffer("bucket_begin", buckets)
+        .buffer("dense", cell_key)
+        .u32("use_dense", 0)
         .vec("origin", grid.origin)
         .vec("cell_size", grid.cell_extent)
         .vec("grid_max", grid.grid_max)
@@ -482,6 +486,60 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
         }
     }
     out.ints("neighbor_cells.around", &around_v);
+
+    // write_dense_cells, then neighbor_cells from the dense table: the same cells.
+    let grid_cells = grid.cell_count();
+    let dense = alloc_u32(backend, grid_cells);
+    backend.fill(dense, ParamValue::U32(cells as u32)).unwrap();
+    KernelLaunch::new(&write_dense_cells, &set)
+        .count(cells)
+        .buffer("x", set.buffer("x").unwrap())
+        .buffer("cell_begin", cell_begin)
+        .vec("origin", grid.origin)
+        .vec("cell_size", grid.cell_extent)
+        .vec("grid_max", grid.grid_max)
+        .buffer("dense", dense)
+        .run(backend)
+        .unwrap();
+    let dense_v = download_u32(backend, dense)[..grid_cells].to_vec();
+    let extent = [0, 1, 2].map(|a| grid.grid_max[a] as usize + 1);
+    for (at, &cell) in dense_v.iter().enumerate() {
+        let c = [
+            at % extent[0],
+            (at / extent[0]) % extent[1],
+            at / (extent[0] * extent[1]),
+        ]
+        .map(|v| v as u32);
+        let want = ckey.iter().position(|&k| k == host_morton(dim, c)).unwrap_or(cells) as u32;
+        assert_eq!(cell, want, "{sel}: write_dense_cells at {c:?}");
+    }
+    out.ints("write_dense_cells.dense", &dense_v);
+    let around_dense = alloc_u32(backend, stride * cells);
+    KernelLaunch::new(&neighbor_cells, &set)
+        .count(cells)
+        .buffer("x", set.buffer("x").unwrap())
+        .buffer("cell_begin", cell_begin)
+        .buffer("cell_key", cell_key)
+        .buffer("cell_hash_sorted", hash)
+        .buffer("cell_by_hash", by_hash)
+        .buffer("bucket_begin", buckets)
+        .buffer("dense", dense)
+        .u32("use_dense", 1)
+        .vec("origin", grid.origin)
+        .vec("cell_size", grid.cell_extent)
+        .vec("grid_max", grid.grid_max)
+        .u32("wrap", grid.wrap_mask())
+        .u32("shift", shift)
+        .u32("cells", cells as u32)
+        .u32("by_cell", 1)
+        .buffer("around", around_dense)
+        .run(backend)
+        .unwrap();
+    assert_eq!(
+        download_u32(backend, around_dense)[..stride * cells],
+        around_v[..],
+        "{sel}: neighbor_cells from the dense table"
+    );
 
     // neighbor_pass into rows wide enough, scan, compact_neighbors; then the list pass,
     // which must write the same list; then rows too narrow, which keep the first entries.
@@ -1155,6 +1213,7 @@ const DEDICATED: &[(&str, &str)] = &[
     ("hash_cells", "cell_structure_kernels"),
     ("write_buckets", "cell_structure_kernels"),
     ("neighbor_cells", "cell_structure_kernels"),
+    ("write_dense_cells", "cell_structure_kernels"),
     ("neighbor_pass", "cell_structure_kernels"),
     ("compact_neighbors", "cell_structure_kernels"),
     ("particle_boundary_terms", "particle_boundary_terms_from_cells"),

@@ -302,14 +302,15 @@ fn reflected_bindings_and_uniform_layout_match_the_runtime() {
 #[test]
 fn uniform_layout_of_vec_and_real_params_in_3d() {
     // neighbor_cells: n: u32, origin: Vec, cell_size: Vec, grid_max: Vec, wrap, shift,
-    // cells, by_cell: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `wrap` packs into
-    // the last 4 bytes of `grid_max`'s 16 and `shift` starts at the next 16.
+    // cells, by_cell, use_dense: u32. In 3-D a vec3 is 16-aligned and 12 bytes, so `wrap`
+    // packs into the last 4 bytes of `grid_max`'s 16 and `shift` starts at the next 16.
     let k = kernel_named("neighbor_cells");
     let offsets = |dim| -> Vec<u32> { uniform_layout(k, dim).members.iter().map(|m| m.offset).collect() };
-    assert_eq!(offsets(3), vec![0, 16, 32, 48, 60, 64, 68, 72]);
+    assert_eq!(offsets(3), vec![0, 16, 32, 48, 60, 64, 68, 72, 76]);
     assert_eq!(uniform_layout(k, 3).size, 80);
-    assert_eq!(offsets(2), vec![0, 8, 16, 24, 32, 36, 40, 44]);
-    assert_eq!(uniform_layout(k, 2).size, 48);
+    // In 2-D the vec2s are 8-aligned; the block is padded to a multiple of 16.
+    assert_eq!(offsets(2), vec![0, 8, 16, 24, 32, 36, 40, 44, 48]);
+    assert_eq!(uniform_layout(k, 2).size, 64);
     check_reflection(k, 3);
     check_reflection(k, 2);
     // particle_boundary_friction: n, cells, by_cell: u32, nu: Real, rho0: Real, period: Vec.

@@ -1,9 +1,12 @@
 //! The compact cell structure of one particle set (Winchenbach & Kolb 2019): particles
 //! sorted by the Morton key of their cell, the list of occupied cells each pointing at its
 //! particle range, and a compact hash table from a cell's key to its occupied-cell entry.
-//! Memory is proportional to the particles, not to the domain's volume.
+//! Memory is proportional to the particles, not to the domain's volume. Where the grid has
+//! at most `DENSE_CELLS_PER_PARTICLE` cells per particle, a table of every cell (the
+//! occupied-cell index, or the count of occupied cells where empty) also answers
+//! `neighbor_cells` in one read instead of a hash probe: at most 16 bytes per particle.
 
-use super::grid::{CellGrid, cell_keys};
+use super::grid::{CellGrid, cell_coordinate, cell_keys, dense_index};
 use adasph_runtime::{Backend, BufferId, ElemType, KernelLaunch, ParamValue, ParticleSet, RuntimeError, func, kernel};
 
 /// Marks an empty hash bucket.
@@ -43,6 +46,25 @@ pub fn write_cells(
     if i + 1 == particle_count() {
         cell_begin[run_rank[i] + run_start[i]] = i + 1;
     }
+}
+
+/// The dense table: occupied cell i at its grid position (found from its first particle,
+/// as `neighbor_cells` finds the cell of a query); the table was filled with the count of
+/// occupied cells beforehand.
+#[kernel]
+pub fn write_dense_cells(
+    x: Array<Vec>,
+    cell_begin: Array<u32>,
+    origin: Param<Vec>,
+    cell_size: Param<Vec>,
+    grid_max: Param<Vec>,
+    dense: Scatter<u32>,
+) {
+    let p = x[cell_begin[i]];
+    let cx = cell_coordinate(p, origin, cell_size, grid_max, 0u32);
+    let cy = cell_coordinate(p, origin, cell_size, grid_max, 1u32);
+    let cz = cell_coordinate(p, origin, cell_size, grid_max, 2u32);
+    dense[dense_index(cx, cy, cz, grid_max)] = i;
 }
 
 /// The keys of a coarser nested grid: a finer Morton key with its low `shift` bits dropped.
@@ -109,6 +131,10 @@ impl Scratch {
     }
 }
 
+/// A grid of at most this many cells per particle gets the dense table. The 3-D dam break:
+/// 63,720 cells for 19,683 fluid particles (3.2), and its boundary 0.9.
+pub const DENSE_CELLS_PER_PARTICLE: usize = 4;
+
 /// The cell structure of a particle set, rebuilt by [`CellStructure::build`].
 #[derive(Debug, Default)]
 pub struct CellStructure {
@@ -126,11 +152,24 @@ pub struct CellStructure {
     cell_hash: Scratch,
     pub(crate) cell_by_hash: Scratch,
     pub(crate) bucket_begin: Scratch,
+    pub(crate) dense: Scratch,
+    /// Whether the last build wrote the dense table.
+    dense_built: bool,
+    /// Never build the dense table (the hash table alone answers every lookup).
+    hash_only: bool,
 }
 
 impl CellStructure {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A structure that answers lookups from its hash table alone, whatever the grid.
+    pub fn hash_only() -> Self {
+        CellStructure {
+            hash_only: true,
+            ..Self::default()
+        }
     }
 
     /// Sort `set` by cell (every field is reordered) and build its cells and hash table.
@@ -185,6 +224,7 @@ impl CellStructure {
     fn prepare(&mut self, backend: &mut dyn Backend, n: usize, grid: CellGrid) -> Result<bool, RuntimeError> {
         self.grid = Some(grid);
         self.particles = n;
+        self.dense_built = false;
         self.keys.ensure(backend, ElemType::U32, n)?;
         self.perm.ensure(backend, ElemType::U32, n)?;
         self.run_start.ensure(backend, ElemType::U32, n + 1)?;
@@ -248,7 +288,38 @@ impl CellStructure {
             .buffer("hash", hash)
             .buffer("bucket_begin", buckets)
             .run(backend)?;
+
+        let grid = self.grid.expect("set by prepare");
+        let grid_cells = grid.cell_count();
+        if !self.hash_only && grid_cells <= DENSE_CELLS_PER_PARTICLE * n && grid_cells < u32::MAX as usize {
+            let x = set.buffer("x").ok_or_else(|| RuntimeError::NoSuchField {
+                set: set.name().to_string(),
+                field: "x".to_string(),
+            })?;
+            let dense = self.dense.ensure(backend, ElemType::U32, grid_cells)?;
+            backend.fill(dense, ParamValue::U32(cells as u32))?;
+            KernelLaunch::new(&write_dense_cells, set)
+                .count(cells)
+                .buffer("x", x)
+                .buffer("cell_begin", cell_begin)
+                .vec("origin", grid.origin)
+                .vec("cell_size", grid.cell_extent)
+                .vec("grid_max", grid.grid_max)
+                .buffer("dense", dense)
+                .run(backend)?;
+            self.dense_built = true;
+        }
         Ok(())
+    }
+
+    /// The dense table of the last build, if it wrote one.
+    pub(crate) fn dense_table(&self) -> Option<BufferId> {
+        self.dense.id.filter(|_| self.dense_built)
+    }
+
+    /// Whether the last build wrote the dense table (lookups read it, not the hash table).
+    pub fn uses_dense_table(&self) -> bool {
+        self.dense_built
     }
 
     pub fn grid(&self) -> Option<CellGrid> {
@@ -288,8 +359,10 @@ impl CellStructure {
             &mut self.cell_hash,
             &mut self.cell_by_hash,
             &mut self.bucket_begin,
+            &mut self.dense,
         ] {
             s.release(backend);
         }
+        self.dense_built = false;
     }
 }

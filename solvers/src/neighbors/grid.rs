@@ -46,6 +46,14 @@ pub fn cell_coordinate(p: Vec, origin: Vec, cell_size: Vec, grid_max: Vec, axis:
     to_u32(clamp(c, 0.0, component(grid_max, axis)))
 }
 
+/// The position of cell (cx, cy, cz) in a table of every cell of the grid, x fastest.
+#[func]
+pub fn dense_index(cx: u32, cy: u32, cz: u32, grid_max: Vec) -> u32 {
+    let nx = to_u32(component(grid_max, 0u32)) + 1u32;
+    let ny = to_u32(component(grid_max, 1u32)) + 1u32;
+    cx + nx * (cy + ny * cz)
+}
+
 /// The Morton key of the cell holding each particle.
 #[kernel]
 pub fn cell_keys(x: Field<Vec>, origin: Param<Vec>, cell_size: Param<Vec>, grid_max: Param<Vec>, key: Out<u32>) {
@@ -181,6 +189,11 @@ impl CellGrid {
     /// Bits of the Morton key in use.
     pub fn key_bits(&self) -> u32 {
         bits_per_axis(self.dim) * self.dim
+    }
+
+    /// Cells of the grid (occupied or not).
+    pub fn cell_count(&self) -> usize {
+        (0..self.dim as usize).map(|k| self.grid_max[k] as usize + 1).product()
     }
 
     /// The axes that wrap around, one bit each (bit k: axis k), for `neighbor_cells`.

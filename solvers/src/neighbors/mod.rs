@@ -66,6 +66,7 @@ impl NeighborSearch {
         &cell_structure::write_cells,
         &cell_structure::hash_cells,
         &cell_structure::write_buckets,
+        &cell_structure::write_dense_cells,
         &neighbor_list::neighbor_cells,
         &neighbor_list::neighbor_pass,
         &neighbor_list::max_count,
@@ -91,6 +92,12 @@ impl NeighborSearch {
     /// The particles must lie in `[lo, hi)` along those axes (`wrap_positions`).
     pub fn with_periodic(mut self, periodic: [bool; 3]) -> Self {
         self.periodic = periodic;
+        self
+    }
+
+    /// Look cells up in the hash table alone, whatever the grid (no dense table).
+    pub fn hash_only(mut self) -> Self {
+        self.cells = CellStructure::hash_only();
         self
     }
 

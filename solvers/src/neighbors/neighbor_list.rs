@@ -12,7 +12,7 @@ use super::cell_structure::{CellStructure, EMPTY_BUCKET, Scratch, cell_hash};
 use super::constrained::{
     ConstraintError, ConstraintState, ConstraintStats, MAX_SUPPORT_ITERATIONS, NeighborConstraint,
 };
-use super::grid::{cell_coordinate, max_support, morton_key, smallest_support};
+use super::grid::{cell_coordinate, dense_index, max_support, morton_key, smallest_support};
 use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleSet, RuntimeError, func, kernel};
 
 /// For each query point q, the occupied cells around its cell: `around[3^d q + k]` is the
@@ -20,7 +20,8 @@ use adasph_runtime::{Backend, ElemType, KernelLaunch, NeighborBuffers, ParticleS
 /// outside the grid. With `by_cell == 1` the points are the occupied cells of the structure
 /// itself, each standing in for all its particles by its first one (they share the cell's
 /// clamped coordinates); otherwise they are the particles `x[q]` of another set. Along an
-/// axis whose bit is set in `wrap` (periodic), the offsets wrap around the grid.
+/// axis whose bit is set in `wrap` (periodic), the offsets wrap around the grid. With
+/// `use_dense == 1` a cell is read from the structure's dense table, else found by its hash.
 #[kernel]
 pub fn neighbor_cells(
     x: Array<Vec>,
@@ -29,6 +30,7 @@ pub fn neighbor_cells(
     cell_hash_sorted: Array<u32>,
     cell_by_hash: Array<u32>,
     bucket_begin: Array<u32>,
+    dense: Array<u32>,
     origin: Param<Vec>,
     cell_size: Param<Vec>,
     grid_max: Param<Vec>,
@@ -36,6 +38,7 @@ pub fn neighbor_cells(
     shift: Param<u32>,
     cells: Param<u32>,
     by_cell: Param<u32>,
+    use_dense: Param<u32>,
     around: Scatter<u32>,
 ) {
     let mut p = x[i];
@@ -63,7 +66,10 @@ pub fn neighbor_cells(
             nz = select(nz < 0, gz, select(nz > gz, 0, nz));
         }
         let mut cell = cells;
-        if nx >= 0 && ny >= 0 && nz >= 0 && nx <= gx && ny <= gy && nz <= gz {
+        let inside = nx >= 0 && ny >= 0 && nz >= 0 && nx <= gx && ny <= gy && nz <= gz;
+        if inside && use_dense == 1u32 {
+            cell = dense[dense_index(to_u32(nx), to_u32(ny), to_u32(nz), grid_max)];
+        } else if inside {
             let key: u32 = morton_key(to_u32(nx), to_u32(ny), to_u32(nz));
             let bucket: u32 = cell_hash(key, shift);
             let first = bucket_begin[bucket];
@@ -299,10 +305,14 @@ pub(crate) fn around_points(
     if count == 0 {
         return Ok(id);
     }
+    let dense = cells.dense_table();
     KernelLaunch::new(&neighbor_cells, points)
         .count(count)
         .buffer("x", x)
         .buffer("cell_begin", by_cells.unwrap_or(cells).cell_begin.get())
+        // Without a table, a buffer the kernel does not read stands in for it.
+        .buffer("dense", dense.unwrap_or(cells.cell_key.get()))
+        .u32("use_dense", dense.is_some() as u32)
         .buffer("cell_key", cells.cell_key.get())
         .buffer("cell_hash_sorted", cells.cell_hash_sorted())
         .buffer("cell_by_hash", cells.cell_by_hash.get())
