@@ -119,7 +119,7 @@ macro_rules! impl_scalar {
             /// infinities return unchanged; the sign of zero is kept.
             #[inline(always)]
             fn floor(self) -> Self {
-                if !(self.abs() < $integral) {
+                if self.is_nan() || self.abs() >= $integral {
                     return self;
                 }
                 let t = self as $int as $t;

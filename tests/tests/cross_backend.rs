@@ -439,27 +439,31 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
 
     // neighbor_cells: the occupied cells around every occupied cell.
     let stride = if dim == 2 { 9 } else { 27 };
+    // From the hash table (`dense` None) or from the dense table.
+    let around_cells = |backend: &mut dyn Backend, dense: Option<BufferId>, around: BufferId| {
+        KernelLaunch::new(&neighbor_cells, &set)
+            .count(cells)
+            .buffer("x", set.buffer("x").unwrap())
+            .buffer("cell_begin", cell_begin)
+            .buffer("cell_key", cell_key)
+            .buffer("cell_hash_sorted", hash)
+            .buffer("cell_by_hash", by_hash)
+            .buffer("bucket_begin", buckets)
+            .buffer("dense", dense.unwrap_or(cell_key))
+            .vec("origin", grid.origin)
+            .vec("cell_size", grid.cell_extent)
+            .vec("grid_max", grid.grid_max)
+            .u32("wrap", grid.wrap_mask())
+            .u32("shift", shift)
+            .u32("cells", cells as u32)
+            .u32("by_cell", 1)
+            .u32("use_dense", dense.is_some() as u32)
+            .buffer("around", around)
+            .run(backend)
+            .unwrap();
+    };
     let around = alloc_u32(backend, stride * cells);
-    KernelLaunch::new(&neighbor_cells, &set)
-        .count(cells)
-        .buffer("x", set.buffer("x").unwrap())
-        .buffer("cell_begin", cell_begin)
-        .buffer("cell_key", cell_key)
-        .buffer("cell_hash_sorted", hash)
-        .buffer("cell_by_hash", by_hash)
-        .buffer("bucket_begin", buckets)
-        .buffer("dense", cell_key)
-        .u32("use_dense", 0)
-        .vec("origin", grid.origin)
-        .vec("cell_size", grid.cell_extent)
-        .vec("grid_max", grid.grid_max)
-        .u32("wrap", grid.wrap_mask())
-        .u32("shift", shift)
-        .u32("cells", cells as u32)
-        .u32("by_cell", 1)
-        .buffer("around", around)
-        .run(backend)
-        .unwrap();
+    around_cells(backend, None, around);
     let around_v = download_u32(backend, around)[..stride * cells].to_vec();
     for c in 0..cells {
         let own = grid.cell_of(sp.pos(begin[c] as usize));
@@ -515,26 +519,7 @@ cross_backend!(cell_structure_kernels, |backend: &mut dyn Backend, dim| -> Outpu
     }
     out.ints("write_dense_cells.dense", &dense_v);
     let around_dense = alloc_u32(backend, stride * cells);
-    KernelLaunch::new(&neighbor_cells, &set)
-        .count(cells)
-        .buffer("x", set.buffer("x").unwrap())
-        .buffer("cell_begin", cell_begin)
-        .buffer("cell_key", cell_key)
-        .buffer("cell_hash_sorted", hash)
-        .buffer("cell_by_hash", by_hash)
-        .buffer("bucket_begin", buckets)
-        .buffer("dense", dense)
-        .u32("use_dense", 1)
-        .vec("origin", grid.origin)
-        .vec("cell_size", grid.cell_extent)
-        .vec("grid_max", grid.grid_max)
-        .u32("wrap", grid.wrap_mask())
-        .u32("shift", shift)
-        .u32("cells", cells as u32)
-        .u32("by_cell", 1)
-        .buffer("around", around_dense)
-        .run(backend)
-        .unwrap();
+    around_cells(backend, Some(dense), around_dense);
     assert_eq!(
         download_u32(backend, around_dense)[..stride * cells],
         around_v[..],
