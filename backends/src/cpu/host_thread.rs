@@ -4,7 +4,7 @@
 //! and puts the caller to sleep until a worker wakes it: two thread switches per launch, on
 //! top of a third thread competing for the cores. A time step makes about fifty launches,
 //! many of them a few microseconds of work, so the switches showed: the 3-D dam break
-//! (`scenes/dam_break_3d.json`, 2 threads) ran 6 to 9 % faster with its host loop on a
+//! (`scenes/dam_break_3d.json`, 2 threads) ran 5 to 9 % faster with its host loop on a
 //! worker, where a launch splits its loop with the workers still spinning from the last one.
 
 /// Runs `f` on a worker of a new rayon pool (sized as the global one would be: by

@@ -34,7 +34,7 @@ pub struct CpuBackend<S: Scalar, const D: usize> {
     times: HashMap<&'static str, (f64, u64)>,
     /// Neighbour lists checked since their buffers were last written: (offsets, list,
     /// particles) -> `NeighborCsr::bound`. A step's solver iterations launch a dozen pair
-    /// loops on one list; scanning it for each was 2 % of the benchmark's time. Every write
+    /// loops on one list; scanning it for each was 1 % of `perf record`'s samples. Every write
     /// to a column goes through `column_mut` or `take`, which forget its entries.
     list_bounds: HashMap<(BufferId, BufferId, usize), usize>,
 }

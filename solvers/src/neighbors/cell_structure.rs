@@ -152,7 +152,7 @@ pub struct CellStructure {
     cell_hash: Scratch,
     pub(crate) cell_by_hash: Scratch,
     pub(crate) bucket_begin: Scratch,
-    pub(crate) dense: Scratch,
+    dense: Scratch,
     /// Whether the last build wrote the dense table.
     dense_built: bool,
     /// Never build the dense table (the hash table alone answers every lookup).
