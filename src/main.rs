@@ -126,7 +126,8 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // Every command's host loop runs on a worker of the CPU backend's pool.
+    // Every command runs on a rayon worker, so the CPU backend's loops split from it
+    // instead of waking the pool from outside (backends/src/cpu/host_thread.rs).
     adasph::backends::cpu::on_worker_thread(|| run(cli))
 }
 
