@@ -12,6 +12,9 @@ pub struct RustEmitter<'a> {
     /// The `neighbors()` loop variables: their loops check every list entry against the
     /// fields read at it once, so those reads are unchecked (`ForNeighbors` below).
     pub neighbor_vars: Vec<LocalId>,
+    /// Range loop variables whose loop checked its whole range against the arrays and
+    /// fields read at it (`ForRange` below): those reads are unchecked.
+    pub checked_range_vars: Vec<LocalId>,
 }
 
 /// Calls `f` on every expression of `stmts`, nested ones included.
@@ -54,6 +57,22 @@ fn visit_expr(e: &Expr, f: &mut impl FnMut(&Expr)) {
         }
         ExprKind::Call(_, args) => args.iter().for_each(|a| visit_expr(a, f)),
         _ => {}
+    }
+}
+
+/// Sets `found` where `stmts` hold a loop.
+fn visit_loops(stmts: &[Stmt], found: &mut bool) {
+    for s in stmts {
+        match s {
+            Stmt::ForNeighbors { .. } | Stmt::ForRange { .. } => *found = true,
+            Stmt::If { then, els, .. } => {
+                visit_loops(then, found);
+                if let Some(e) = els {
+                    visit_loops(e, found);
+                }
+            }
+            _ => {}
+        }
     }
 }
 
@@ -115,6 +134,28 @@ impl RustEmitter<'_> {
             Ty::I32 => quote!(0i32),
             _ => quote!(0),
         }
+    }
+
+    /// The arrays and fields an innermost `u32` range loop reads at its variable `var`
+    /// (none for a loop holding another loop: each copy would copy the inner one again).
+    fn read_at_range_var(&self, var: LocalId, body: &[Stmt]) -> Vec<usize> {
+        let mut nested = false;
+        visit_loops(body, &mut nested);
+        if nested || self.locals[var].ty != Ty::U32 || self.params.is_empty() {
+            return Vec::new();
+        }
+        let mut read = Vec::new();
+        visit_stmts(body, &mut |e| {
+            if let ExprKind::Index(k, idx) = &e.kind
+                && matches!(self.params[*k].kind, Kind::Field | Kind::Array)
+                && matches!(idx.kind, ExprKind::Local(v) if v == var)
+            {
+                read.push(*k);
+            }
+        });
+        read.sort_unstable();
+        read.dedup();
+        read
     }
 
     pub fn stmts(&self, stmts: &[Stmt]) -> TokenStream {
@@ -223,9 +264,31 @@ impl RustEmitter<'_> {
                 let name = self.local(*var);
                 let s = self.expr(start);
                 let e = self.expr(end);
-                let b = self.stmts(body);
-                let _ = rt;
-                quote!(for #name in (#s)..(#e) { #b })
+                let checked = self.stmts(body);
+                let read = self.read_at_range_var(*var, body);
+                if read.is_empty() {
+                    return quote!(for #name in (#s)..(#e) { #checked });
+                }
+                // An innermost loop reading arrays at its variable runs unchecked when its
+                // whole range lies within them (the candidate loops of the neighbour search:
+                // a bounds check per candidate), else as written, so a read past an array
+                // fails where it did.
+                let mut inner = RustEmitter {
+                    checked_range_vars: self.checked_range_vars.clone(),
+                    neighbor_vars: self.neighbor_vars.clone(),
+                    ..*self
+                };
+                inner.checked_range_vars.push(*var);
+                let unchecked = inner.stmts(body);
+                let arrays = read.iter().map(|k| &self.params[*k].name);
+                quote!({
+                    let (__start, __end): (u32, u32) = ((#s), (#e));
+                    if __start >= __end || (#( (__end as usize) <= #arrays.len() )&&*) {
+                        for #name in __start..__end { #unchecked }
+                    } else {
+                        for #name in __start..__end { #checked }
+                    }
+                })
             }
             Stmt::Break => quote!(break;),
             Stmt::Continue => quote!(continue;),
@@ -324,6 +387,14 @@ impl RustEmitter<'_> {
                         let i = self.expr(idx);
                         // SAFETY: the neighbour loop checked every entry of its range against
                         // this field's length (`neighbors_within`).
+                        quote_spanned!(span=> (*unsafe { #n.get_unchecked((#i) as usize) }))
+                    }
+                    Kind::Field | Kind::Array if matches!(idx.kind, ExprKind::Local(v) if self.checked_range_vars.contains(&v)) =>
+                    {
+                        let n = &p.name;
+                        let i = self.expr(idx);
+                        // SAFETY: the range loop of this variable runs this branch only when
+                        // its end is within this array's length.
                         quote_spanned!(span=> (*unsafe { #n.get_unchecked((#i) as usize) }))
                     }
                     _ => {
@@ -486,6 +557,7 @@ pub fn kernel_cpu(
         params: &k.params,
         locals: &k.locals,
         neighbor_vars: neighbor_vars(&k.body),
+        checked_range_vars: Vec::new(),
     };
     let mut bind = Vec::new();
     let mut outs = Vec::new();
@@ -655,6 +727,7 @@ pub fn func_cpu(f: &Func, rt: &TokenStream) -> TokenStream {
         params: &[],
         locals: &f.locals,
         neighbor_vars: Vec::new(),
+        checked_range_vars: Vec::new(),
     };
     let args = f.args.iter().map(|id| {
         let n = &f.locals[*id].name;
