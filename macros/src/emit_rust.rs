@@ -638,40 +638,78 @@ pub fn kernel_cpu(
                 Ty::U32 => quote!(U32),
                 _ => quote!(I32),
             };
+            // The loops over a block's or a chunk's particles are written here, in the body,
+            // so that they take its target features (`CpuLaunch::for_each_chunk`).
             quote! {
-                let __r = __ctx.reduce(#identity, #combine, |i: u32| { #rebind #body #t });
+                let __value = |i: u32| { #rebind #body #t };
+                let __combine = #combine;
+                let __r = __ctx.reduce_blocks(#identity, __combine, |__lo: u32, __hi: u32| {
+                    let mut __acc = #identity;
+                    for i in __lo..__hi {
+                        __acc = __combine(__acc, __value(i));
+                    }
+                    __acc
+                });
                 #rt::Reduced::#wrap(__r)
             }
         }
         _ => quote! {
-            __ctx.for_each_out((#(#outs,)*), |i: u32| {
+            let __outs = (#(#outs,)*);
+            let __each = |i: u32| {
                 #rebind
                 #(#out_init)*
                 #body
                 (#(#out_vals,)*)
+            };
+            __ctx.for_each_chunk(|__lo: u32, __hi: u32| {
+                for i in __lo..__hi {
+                    #rt::cpu_launch::OutSet::store(&__outs, i, __each(i));
+                }
             });
             #rt::Reduced::None
         },
     };
     // One body per SPH kernel function, and for kernels that call `min_image` one with and
     // one without the periodic wrap (chosen by `CpuLaunch::periodic`).
-    let dispatch = if k.uses_min_image {
-        quote! {
-            match (__ctx.sph_kernel, __ctx.periodic) {
-                (#rt::SphKernelKind::WendlandC4, false) => #body_name::<__S, __D, #rt::WendlandC4, false>(__ctx),
-                (#rt::SphKernelKind::WendlandC4, true) => #body_name::<__S, __D, #rt::WendlandC4, true>(__ctx),
-                (#rt::SphKernelKind::CubicSpline, false) => #body_name::<__S, __D, #rt::CubicSpline, false>(__ctx),
-                (#rt::SphKernelKind::CubicSpline, true) => #body_name::<__S, __D, #rt::CubicSpline, true>(__ctx),
+    let dispatch = |body: &syn::Ident| {
+        if k.uses_min_image {
+            quote! {
+                match (__ctx.sph_kernel, __ctx.periodic) {
+                    (#rt::SphKernelKind::WendlandC4, false) => #body::<__S, __D, #rt::WendlandC4, false>(__ctx),
+                    (#rt::SphKernelKind::WendlandC4, true) => #body::<__S, __D, #rt::WendlandC4, true>(__ctx),
+                    (#rt::SphKernelKind::CubicSpline, false) => #body::<__S, __D, #rt::CubicSpline, false>(__ctx),
+                    (#rt::SphKernelKind::CubicSpline, true) => #body::<__S, __D, #rt::CubicSpline, true>(__ctx),
+                }
             }
-        }
-    } else {
-        quote! {
-            match __ctx.sph_kernel {
-                #rt::SphKernelKind::WendlandC4 => #body_name::<__S, __D, #rt::WendlandC4, false>(__ctx),
-                #rt::SphKernelKind::CubicSpline => #body_name::<__S, __D, #rt::CubicSpline, false>(__ctx),
+        } else {
+            quote! {
+                match __ctx.sph_kernel {
+                    #rt::SphKernelKind::WendlandC4 => #body::<__S, __D, #rt::WendlandC4, false>(__ctx),
+                    #rt::SphKernelKind::CubicSpline => #body::<__S, __D, #rt::CubicSpline, false>(__ctx),
+                }
             }
         }
     };
+    // And each of them twice on x86-64: for the baseline (SSE2) and for x86-64-v3, chosen by
+    // `CpuLaunch::x86_64_v3` (runtime/src/cpu_launch.rs, `has_x86_64_v3`).
+    let body_v3_name = format_ident!("{}_x86_64_v3", body_name);
+    let baseline = dispatch(body_name);
+    let v3 = dispatch(&body_v3_name);
+    let signature = |name: &syn::Ident| {
+        quote! {
+            fn #name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn, const __PERIODIC: bool>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
+            where
+                __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
+            {
+                #(#bind)*
+                let __sdf = __ctx.sdf;
+                let __n = __ctx.n as u32;
+                #run
+            }
+        }
+    };
+    let body_fn = signature(body_name);
+    let body_v3_fn = signature(&body_v3_name);
     Ok(quote! {
         #[doc(hidden)]
         #[allow(clippy::all, clippy::pedantic)]
@@ -679,20 +717,23 @@ pub fn kernel_cpu(
         where
             __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
         {
-            #dispatch
+            #[cfg(target_arch = "x86_64")]
+            if __ctx.x86_64_v3 {
+                // SAFETY: the backend sets `x86_64_v3` only where the CPU has these features.
+                return unsafe { #v3 };
+            }
+            #baseline
         }
         #[doc(hidden)]
         #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
         #[inline(never)]
-        fn #body_name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn, const __PERIODIC: bool>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
-        where
-            __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
-        {
-            #(#bind)*
-            let __sdf = __ctx.sdf;
-            let __n = __ctx.n as u32;
-            #run
-        }
+        #body_fn
+        #[doc(hidden)]
+        #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt,sse3,ssse3,sse4.1,sse4.2")]
+        #[inline(never)]
+        #body_v3_fn
     })
 }
 

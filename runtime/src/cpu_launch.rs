@@ -265,6 +265,38 @@ fn largest_avx2(list: &[u32]) -> Option<u32> {
     list.iter().copied().max()
 }
 
+/// Whether this CPU has every feature of the x86-64-v3 copy of each generated kernel body
+/// (AVX, AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C and v2's SSE3 to SSE4.2 and POPCNT, the
+/// `target_feature` list of `kernel_cpu` in macros/src/emit_rust.rs). Rust never fuses a multiply and an add by
+/// itself, so both copies compute the same bits; the VEX encodings made the benchmark's pair
+/// loops 5 to 20 % faster.
+pub fn has_x86_64_v3() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx")
+                && std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+                && std::arch::is_x86_feature_detected!("bmi1")
+                && std::arch::is_x86_feature_detected!("bmi2")
+                && std::arch::is_x86_feature_detected!("lzcnt")
+                && std::arch::is_x86_feature_detected!("movbe")
+                && std::arch::is_x86_feature_detected!("f16c")
+                && std::arch::is_x86_feature_detected!("popcnt")
+                && std::arch::is_x86_feature_detected!("sse3")
+                && std::arch::is_x86_feature_detected!("ssse3")
+                && std::arch::is_x86_feature_detected!("sse4.1")
+                && std::arch::is_x86_feature_detected!("sse4.2")
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Everything a generated CPU kernel sees.
 pub struct CpuLaunch<'a, S, const D: usize> {
     /// Number of particles (iterations) of the launch.
@@ -277,6 +309,9 @@ pub struct CpuLaunch<'a, S, const D: usize> {
     /// The launch's `period` parameter is non-zero: kernels that call `min_image` run their
     /// wrapping body (the other skips the wrap entirely, a quarter of a neighbour pass).
     pub periodic: bool,
+    /// Run the kernel body's x86-64-v3 copy (the backend sets it only where
+    /// [`has_x86_64_v3`] holds).
+    pub x86_64_v3: bool,
 }
 
 fn wrong_arg(kernel_param: usize, want: &str) -> ! {
@@ -332,36 +367,55 @@ impl<'a, S: Scalar, const D: usize> CpuLaunch<'a, S, D> {
         self.neighbors[k]
     }
 
+    /// Run `chunk(lo, hi)` over rayon for consecutive ranges of 256 particles. Generated
+    /// kernels loop over a chunk's particles in a closure of their own body, so that the
+    /// loop and the stores are compiled with the body's target features (`x86_64_v3`): a
+    /// closure inherits them from the function it is written in, not from its caller.
+    pub fn for_each_chunk(&self, chunk: impl Fn(u32, u32) + Sync + Send) {
+        let n = self.n;
+        (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .for_each(|c| chunk((c * CHUNK) as u32, ((c + 1) * CHUNK).min(n) as u32));
+    }
+
     /// Run `body(i)` for every particle; `body` returns the values of the kernel's outputs,
     /// which are stored at `i` in `outs`.
     pub fn for_each_out<O: OutSet>(&self, outs: O, body: impl Fn(u32) -> O::Values + Sync + Send) {
-        let n = self.n;
         let outs = &outs;
-        (0..n.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
-            let end = ((c + 1) * CHUNK).min(n);
-            for i in c * CHUNK..end {
-                let i = i as u32;
+        self.for_each_chunk(|lo, hi| {
+            for i in lo..hi {
                 outs.store(i, body(i));
             }
         });
     }
 
-    /// A reduction over all particles with a fixed, schedule-independent order.
+    /// A reduction with a fixed, schedule-independent order: `block(lo, hi)` reduces each
+    /// range of 4096 particles (from the identity, in particle order; see `for_each_chunk`
+    /// for why the caller writes that loop), and the blocks are combined with `op` in order.
+    pub fn reduce_blocks<T: Copy + Send + Sync>(
+        &self,
+        identity: T,
+        op: impl Fn(T, T) -> T + Sync + Send,
+        block: impl Fn(u32, u32) -> T + Sync + Send,
+    ) -> T {
+        let n = self.n;
+        let blocks: Vec<T> = (0..n.div_ceil(REDUCE_BLOCK))
+            .into_par_iter()
+            .map(|b| block((b * REDUCE_BLOCK) as u32, ((b + 1) * REDUCE_BLOCK).min(n) as u32))
+            .collect();
+        blocks.into_iter().fold(identity, &op)
+    }
+
+    /// A reduction over all particles of `value(i)`, in the order of `reduce_blocks`.
     pub fn reduce<T: Copy + Send + Sync>(
         &self,
         identity: T,
         op: impl Fn(T, T) -> T + Sync + Send,
         value: impl Fn(u32) -> T + Sync + Send,
     ) -> T {
-        let n = self.n;
-        let blocks: Vec<T> = (0..n.div_ceil(REDUCE_BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let end = ((b + 1) * REDUCE_BLOCK).min(n);
-                (b * REDUCE_BLOCK..end).fold(identity, |acc, i| op(acc, value(i as u32)))
-            })
-            .collect();
-        blocks.into_iter().fold(identity, &op)
+        self.reduce_blocks(identity, &op, |lo, hi| {
+            (lo..hi).fold(identity, |acc, i| op(acc, value(i)))
+        })
     }
 }
 

@@ -37,7 +37,13 @@ pub struct CpuBackend<S: Scalar, const D: usize> {
     /// loops on one list; scanning it for each was 1 % of `perf record`'s samples. Every write
     /// to a column goes through `column_mut` or `take`, which forget its entries.
     list_bounds: HashMap<(BufferId, BufferId, usize), usize>,
+    /// Run the generated kernels' x86-64-v3 copies (`adasph_runtime::cpu_launch::has_x86_64_v3`).
+    x86_64_v3: bool,
 }
+
+/// Set (to anything but `0`), the CPU backend runs the generated kernels' baseline copies:
+/// timing both copies with one binary.
+pub const BASELINE_CODE_VARIABLE: &str = "ADASPH_CPU_BASELINE";
 
 impl<S: Scalar, const D: usize> Default for CpuBackend<S, D> {
     fn default() -> Self {
@@ -56,7 +62,21 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             sort_scratch: sort::SortScratch::default(),
             times: HashMap::new(),
             list_bounds: HashMap::new(),
+            x86_64_v3: adasph_runtime::cpu_launch::has_x86_64_v3()
+                && std::env::var_os(BASELINE_CODE_VARIABLE).is_none_or(|v| v.is_empty() || v == "0"),
         }
+    }
+
+    /// Run the generated kernels' baseline (SSE2) copies even where the CPU has x86-64-v3.
+    /// Both copies compute the same bits (tests/tests/kernel_copies.rs).
+    pub fn with_baseline_code(mut self) -> Self {
+        self.x86_64_v3 = false;
+        self
+    }
+
+    /// Whether launches run the kernels' x86-64-v3 copies.
+    pub fn runs_x86_64_v3(&self) -> bool {
+        self.x86_64_v3
     }
 
     fn column(&self, id: BufferId) -> Result<&Column<S, D>, BackendError> {
