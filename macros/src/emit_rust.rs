@@ -690,13 +690,29 @@ pub fn kernel_cpu(
             }
         }
     };
-    // And each of them twice on x86-64: for the baseline (SSE2) and for x86-64-v3, chosen by
-    // `CpuLaunch::x86_64_v3` (runtime/src/cpu_launch.rs, `has_x86_64_v3`).
+    // And each of them three times on x86-64 (f32 only, `Scalar::WIDE_COPIES`): for the
+    // baseline (SSE2), x86-64-v3 and x86-64-v4, chosen by `CpuLaunch::copy`
+    // (runtime/src/cpu_launch.rs, `KernelCopy`). Keep the feature lists in step with
+    // `KernelCopy`'s detection.
+    const V3: &str = "avx,avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt,sse3,ssse3,sse4.1,sse4.2";
+    let v4_features = format!("{V3},avx512f,avx512bw,avx512cd,avx512dq,avx512vl");
     let body_v3_name = format_ident!("{}_x86_64_v3", body_name);
+    let body_v4_name = format_ident!("{}_x86_64_v4", body_name);
     let baseline = dispatch(body_name);
     let v3 = dispatch(&body_v3_name);
-    let signature = |name: &syn::Ident| {
+    let v4 = dispatch(&body_v4_name);
+    let function = |name: &syn::Ident, features: Option<&str>| {
+        let target = features.map(|f| {
+            quote! {
+                #[cfg(target_arch = "x86_64")]
+                #[target_feature(enable = #f)]
+            }
+        });
         quote! {
+            #[doc(hidden)]
+            #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
+            #target
+            #[inline(never)]
             fn #name<__S: #rt::Scalar, const __D: usize, __K: #rt::SphKernelFn, const __PERIODIC: bool>(__ctx: &#rt::CpuLaunch<'_, __S, __D>) -> #rt::Reduced<__S, __D>
             where
                 __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
@@ -708,8 +724,9 @@ pub fn kernel_cpu(
             }
         }
     };
-    let body_fn = signature(body_name);
-    let body_v3_fn = signature(&body_v3_name);
+    let body_fn = function(body_name, None);
+    let body_v3_fn = function(&body_v3_name, Some(V3));
+    let body_v4_fn = function(&body_v4_name, Some(&v4_features));
     Ok(quote! {
         #[doc(hidden)]
         #[allow(clippy::all, clippy::pedantic)]
@@ -718,22 +735,19 @@ pub fn kernel_cpu(
             __S: ::core::ops::Mul<#rt::SVec<__S, __D>, Output = #rt::SVec<__S, __D>>,
         {
             #[cfg(target_arch = "x86_64")]
-            if __ctx.x86_64_v3 {
-                // SAFETY: the backend sets `x86_64_v3` only where the CPU has these features.
-                return unsafe { #v3 };
+            if <__S as #rt::Scalar>::WIDE_COPIES {
+                match __ctx.copy {
+                    // SAFETY: the backend picks a copy only where the CPU has its features.
+                    #rt::cpu_launch::KernelCopy::X86_64V4 => return unsafe { #v4 },
+                    #rt::cpu_launch::KernelCopy::X86_64V3 => return unsafe { #v3 },
+                    #rt::cpu_launch::KernelCopy::Baseline => {}
+                }
             }
             #baseline
         }
-        #[doc(hidden)]
-        #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
-        #[inline(never)]
         #body_fn
-        #[doc(hidden)]
-        #[allow(unused_mut, unused_variables, unused_parens, unused_braces, non_snake_case, clippy::all, clippy::pedantic)]
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,movbe,f16c,popcnt,sse3,ssse3,sse4.1,sse4.2")]
-        #[inline(never)]
         #body_v3_fn
+        #body_v4_fn
     })
 }
 

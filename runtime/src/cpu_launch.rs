@@ -265,36 +265,77 @@ fn largest_avx2(list: &[u32]) -> Option<u32> {
     list.iter().copied().max()
 }
 
-/// Whether this CPU has every feature of the x86-64-v3 copy of each generated kernel body
-/// (AVX, AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C and v2's SSE3 to SSE4.2 and POPCNT, the
-/// `target_feature` list of `kernel_cpu` in macros/src/emit_rust.rs). Rust never fuses a multiply and an add by
-/// itself, so both copies compute the same bits; the VEX encodings made the benchmark's pair
-/// loops 5 to 20 % faster.
-pub fn has_x86_64_v3() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
+/// The copy of each generated kernel body a launch runs. On x86-64 every body is compiled
+/// three times (`kernel_cpu` in macros/src/emit_rust.rs): for the baseline (SSE2), with
+/// `#[target_feature]` for x86-64-v3 (AVX, AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C and v2's
+/// SSE3 to SSE4.2 and POPCNT) and for x86-64-v4 (v3 and AVX-512 F, BW, CD, DQ, VL). Rust
+/// never fuses a multiply and an add on its own, so all copies compute the same bits
+/// (tests/tests/kernel_copies.rs); the VEX encodings, and AVX-512's 32 vector registers,
+/// made the benchmark's kernels 10 % and 25 % faster.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum KernelCopy {
+    Baseline,
+    X86_64V3,
+    X86_64V4,
+}
+
+impl KernelCopy {
+    /// Every copy, in order.
+    pub const ALL: [KernelCopy; 3] = [KernelCopy::Baseline, KernelCopy::X86_64V3, KernelCopy::X86_64V4];
+
+    /// The name `ADASPH_CPU_COPY` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelCopy::Baseline => "baseline",
+            KernelCopy::X86_64V3 => "x86-64-v3",
+            KernelCopy::X86_64V4 => "x86-64-v4",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<KernelCopy> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// The fastest copy this CPU runs.
+    pub fn best() -> KernelCopy {
         use std::sync::OnceLock;
-        static HAS: OnceLock<bool> = OnceLock::new();
-        *HAS.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx")
-                && std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-                && std::arch::is_x86_feature_detected!("bmi1")
-                && std::arch::is_x86_feature_detected!("bmi2")
-                && std::arch::is_x86_feature_detected!("lzcnt")
-                && std::arch::is_x86_feature_detected!("movbe")
-                && std::arch::is_x86_feature_detected!("f16c")
-                && std::arch::is_x86_feature_detected!("popcnt")
-                && std::arch::is_x86_feature_detected!("sse3")
-                && std::arch::is_x86_feature_detected!("ssse3")
-                && std::arch::is_x86_feature_detected!("sse4.1")
-                && std::arch::is_x86_feature_detected!("sse4.2")
-        })
+        static BEST: OnceLock<KernelCopy> = OnceLock::new();
+        *BEST.get_or_init(detect)
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+
+    /// Whether this CPU has the features of this copy.
+    pub fn runs_here(self) -> bool {
+        self <= Self::best()
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn detect() -> KernelCopy {
+    use std::arch::is_x86_feature_detected as has;
+    let v3 = has!("avx")
+        && has!("avx2")
+        && has!("fma")
+        && has!("bmi1")
+        && has!("bmi2")
+        && has!("lzcnt")
+        && has!("movbe")
+        && has!("f16c")
+        && has!("popcnt")
+        && has!("sse3")
+        && has!("ssse3")
+        && has!("sse4.1")
+        && has!("sse4.2");
+    let v4 = has!("avx512f") && has!("avx512bw") && has!("avx512cd") && has!("avx512dq") && has!("avx512vl");
+    match (v3, v4) {
+        (true, true) => KernelCopy::X86_64V4,
+        (true, false) => KernelCopy::X86_64V3,
+        _ => KernelCopy::Baseline,
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn detect() -> KernelCopy {
+    KernelCopy::Baseline
 }
 
 /// Everything a generated CPU kernel sees.
@@ -309,9 +350,8 @@ pub struct CpuLaunch<'a, S, const D: usize> {
     /// The launch's `period` parameter is non-zero: kernels that call `min_image` run their
     /// wrapping body (the other skips the wrap entirely, a quarter of a neighbour pass).
     pub periodic: bool,
-    /// Run the kernel body's x86-64-v3 copy (the backend sets it only where
-    /// [`has_x86_64_v3`] holds).
-    pub x86_64_v3: bool,
+    /// The copy of the kernel body to run (the backend picks one that `runs_here`).
+    pub copy: KernelCopy,
 }
 
 fn wrong_arg(kernel_param: usize, want: &str) -> ! {
@@ -369,7 +409,7 @@ impl<'a, S: Scalar, const D: usize> CpuLaunch<'a, S, D> {
 
     /// Run `chunk(lo, hi)` over rayon for consecutive ranges of 256 particles. Generated
     /// kernels loop over a chunk's particles in a closure of their own body, so that the
-    /// loop and the stores are compiled with the body's target features (`x86_64_v3`): a
+    /// loop and the stores are compiled with the body's target features (`KernelCopy`): a
     /// closure inherits them from the function it is written in, not from its caller.
     pub fn for_each_chunk(&self, chunk: impl Fn(u32, u32) + Sync + Send) {
         let n = self.n;

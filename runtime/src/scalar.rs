@@ -37,6 +37,10 @@ pub trait Scalar:
     + 'static
 {
     const KIND: ScalarKind;
+    /// Whether the generated kernels have their x86-64-v3 and v4 copies for this scalar
+    /// (`cpu_launch::KernelCopy`): f32 only; the f64 backend is the reference, whose build
+    /// time matters more than its speed.
+    const WIDE_COPIES: bool;
     const ZERO: Self;
     const ONE: Self;
     const PI: Self;
@@ -69,6 +73,7 @@ macro_rules! impl_scalar {
     ($t:ty, $kind:expr, $pi:expr, $int:ty, $integral:expr) => {
         impl Scalar for $t {
             const KIND: ScalarKind = $kind;
+            const WIDE_COPIES: bool = matches!($kind, ScalarKind::F32);
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const PI: Self = $pi;

@@ -275,7 +275,7 @@ impl Backend for Mock {
                 sph_kernel: self.sph,
                 sdf: &self.sdf,
                 periodic: false,
-                x86_64_v3: adasph_runtime::cpu_launch::has_x86_64_v3(),
+                copy: adasph_runtime::cpu_launch::KernelCopy::best(),
             };
             (k.cpu_f64_3)(&cpu)
         };

@@ -717,7 +717,7 @@ fn launch<'a>(
         sph_kernel: SphKernelKind::WendlandC4,
         sdf,
         periodic: false,
-        x86_64_v3: adasph_runtime::cpu_launch::has_x86_64_v3(),
+        copy: adasph_runtime::cpu_launch::KernelCopy::best(),
     }
 }
 

@@ -203,7 +203,7 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             sph_kernel: self.sph_kernel,
             sdf: &self.sdf,
             periodic,
-            x86_64_v3: self.x86_64_v3,
+            copy: self.copy,
         };
         // A panic in generated code (an index out of range) becomes an error.
         catch_unwind(AssertUnwindSafe(|| f(&ctx)))

@@ -11,6 +11,7 @@ mod launch;
 mod scan;
 mod sort;
 
+use adasph_runtime::cpu_launch::KernelCopy;
 use adasph_runtime::{
     Backend, BackendError, BackendSelector, BufferId, ElemType, HostData, Launch, OperationTime, ParamValue,
     ReduceValue, Scalar, ScalarKind, SdfScene, SphKernelKind,
@@ -37,13 +38,22 @@ pub struct CpuBackend<S: Scalar, const D: usize> {
     /// loops on one list; scanning it for each was 1 % of `perf record`'s samples. Every write
     /// to a column goes through `column_mut` or `take`, which forget its entries.
     list_bounds: HashMap<(BufferId, BufferId, usize), usize>,
-    /// Run the generated kernels' x86-64-v3 copies (`adasph_runtime::cpu_launch::has_x86_64_v3`).
-    x86_64_v3: bool,
+    /// The copy of the generated kernel bodies launches run (`KernelCopy`).
+    copy: KernelCopy,
 }
 
-/// Set (to anything but `0`), the CPU backend runs the generated kernels' baseline copies:
-/// timing both copies with one binary.
-pub const BASELINE_CODE_VARIABLE: &str = "ADASPH_CPU_BASELINE";
+/// `baseline`, `x86-64-v3` or `x86-64-v4`: the copy of the generated kernels the CPU backend
+/// runs (at most the fastest the CPU has; another value, or none, picks that one), to time
+/// the copies with one binary.
+pub const KERNEL_COPY_VARIABLE: &str = "ADASPH_CPU_COPY";
+
+fn copy_from_environment() -> KernelCopy {
+    let best = KernelCopy::best();
+    std::env::var(KERNEL_COPY_VARIABLE)
+        .ok()
+        .and_then(|v| KernelCopy::from_name(v.trim()))
+        .map_or(best, |c| c.min(best))
+}
 
 impl<S: Scalar, const D: usize> Default for CpuBackend<S, D> {
     fn default() -> Self {
@@ -62,21 +72,35 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
             sort_scratch: sort::SortScratch::default(),
             times: HashMap::new(),
             list_bounds: HashMap::new(),
-            x86_64_v3: adasph_runtime::cpu_launch::has_x86_64_v3()
-                && std::env::var_os(BASELINE_CODE_VARIABLE).is_none_or(|v| v.is_empty() || v == "0"),
+            // The f64 kernels have the baseline copy alone (`Scalar::WIDE_COPIES`).
+            copy: if S::WIDE_COPIES {
+                copy_from_environment()
+            } else {
+                KernelCopy::Baseline
+            },
         }
     }
 
-    /// Run the generated kernels' baseline (SSE2) copies even where the CPU has x86-64-v3.
-    /// Both copies compute the same bits (tests/tests/kernel_copies.rs).
-    pub fn with_baseline_code(mut self) -> Self {
-        self.x86_64_v3 = false;
+    /// Run the generated kernels' baseline (SSE2) copies even where the CPU has wider ones.
+    /// Every copy computes the same bits (tests/tests/kernel_copies.rs).
+    pub fn with_baseline_code(self) -> Self {
+        self.with_kernel_copy(KernelCopy::Baseline)
+    }
+
+    /// Run `copy` of the generated kernels, or the fastest this CPU has if it lacks `copy`'s
+    /// features.
+    pub fn with_kernel_copy(mut self, copy: KernelCopy) -> Self {
+        self.copy = if S::WIDE_COPIES {
+            copy.min(KernelCopy::best())
+        } else {
+            KernelCopy::Baseline
+        };
         self
     }
 
-    /// Whether launches run the kernels' x86-64-v3 copies.
-    pub fn runs_x86_64_v3(&self) -> bool {
-        self.x86_64_v3
+    /// The copy of the generated kernels launches run.
+    pub fn kernel_copy(&self) -> KernelCopy {
+        self.copy
     }
 
     fn column(&self, id: BufferId) -> Result<&Column<S, D>, BackendError> {
