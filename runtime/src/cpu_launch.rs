@@ -271,7 +271,7 @@ fn largest_avx2(list: &[u32]) -> Option<u32> {
 /// SSE3 to SSE4.2 and POPCNT) and for x86-64-v4 (v3 and AVX-512 F, BW, CD, DQ, VL). Rust
 /// never fuses a multiply and an add on its own, so all copies compute the same bits
 /// (tests/tests/kernel_copies.rs); the VEX encodings, and AVX-512's 32 vector registers,
-/// made the benchmark's kernels 10 % and 25 % faster.
+/// made the benchmark's kernels about 10 % and 20 % faster (docs/benchmarks.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum KernelCopy {
     Baseline,

@@ -81,14 +81,9 @@ impl<S: Scalar, const D: usize> CpuBackend<S, D> {
         }
     }
 
-    /// Run the generated kernels' baseline (SSE2) copies even where the CPU has wider ones.
-    /// Every copy computes the same bits (tests/tests/kernel_copies.rs).
-    pub fn with_baseline_code(self) -> Self {
-        self.with_kernel_copy(KernelCopy::Baseline)
-    }
-
-    /// Run `copy` of the generated kernels, or the fastest this CPU has if it lacks `copy`'s
-    /// features.
+    /// Run `copy` of the generated kernels (`KernelCopy::Baseline`: the SSE2 copies), or the
+    /// fastest this CPU has if it lacks `copy`'s features. Every copy computes the same bits
+    /// (tests/tests/kernel_copies.rs).
     pub fn with_kernel_copy(mut self, copy: KernelCopy) -> Self {
         self.copy = if S::WIDE_COPIES {
             copy.min(KernelCopy::best())
