@@ -112,6 +112,20 @@ fn pair_ident(var: LocalId) -> syn::Ident {
     format_ident!("__pair{}", var)
 }
 
+/// A candidate loop of the neighbour search's rows pass (runtime/src/candidate_compaction.rs):
+/// the loop variable j, then `let r = p - x[j]` (or `min_image(p - x[j], period)`),
+/// `list[min(slot, spill)] = j` and `slot += select(dot(r, r) < bound, 1u32, 0u32)`, with
+/// `p`, `bound` and `spill` locals the loop does not write.
+struct CandidateLoop {
+    point: LocalId,
+    array: usize,
+    wraps: bool,
+    scatter: usize,
+    slot: LocalId,
+    spill: LocalId,
+    bound: LocalId,
+}
+
 impl RustEmitter<'_> {
     pub fn ty(&self, t: Ty) -> Option<TokenStream> {
         let rt = self.rt;
@@ -156,6 +170,76 @@ impl RustEmitter<'_> {
         read.sort_unstable();
         read.dedup();
         read
+    }
+
+    fn candidate_loop(&self, var: LocalId, body: &[Stmt]) -> Option<CandidateLoop> {
+        let is_local = |e: &Expr, id: LocalId| matches!(e.kind, ExprKind::Local(v) if v == id);
+        let local_of = |e: &Expr| match e.kind {
+            ExprKind::Local(v) => Some(v),
+            _ => None,
+        };
+        let [
+            Stmt::Let { local: r, init },
+            Stmt::Assign {
+                place: Place::Scatter(scatter, at),
+                op: None,
+                value: stored,
+                ..
+            },
+            Stmt::Assign {
+                place: Place::Local(slot),
+                op: Some(BinOp::Add),
+                value: step,
+                ..
+            },
+        ] = body
+        else {
+            return None;
+        };
+        let (difference, wraps) = match &init.kind {
+            ExprKind::Call(Callee::Builtin(Builtin::MinImage), args) => (&args[0], true),
+            _ => (init, false),
+        };
+        let ExprKind::Binary(BinOp::Sub, p, xj) = &difference.kind else {
+            return None;
+        };
+        let ExprKind::Index(array, index) = &xj.kind else {
+            return None;
+        };
+        let ExprKind::Call(Callee::Builtin(Builtin::Min), bounded) = &at.kind else {
+            return None;
+        };
+        let ExprKind::Call(Callee::Builtin(Builtin::Select), choice) = &step.kind else {
+            return None;
+        };
+        let ExprKind::Binary(BinOp::Lt, d2, bound) = &choice[0].kind else {
+            return None;
+        };
+        let ExprKind::Call(Callee::Builtin(Builtin::Dot), rr) = &d2.kind else {
+            return None;
+        };
+        let (point, spill, bound) = (local_of(p)?, local_of(&bounded[1])?, local_of(bound)?);
+        let shape = matches!(self.params[*array].kind, Kind::Array | Kind::Field)
+            && self.params[*array].ty == Ty::Vec
+            && self.params[*scatter].ty == Ty::U32
+            && is_local(index, var)
+            && is_local(stored, var)
+            && is_local(&bounded[0], *slot)
+            && rr.iter().all(|e| is_local(e, *r))
+            && matches!(choice[1].kind, ExprKind::LitInt(1))
+            && matches!(choice[2].kind, ExprKind::LitInt(0))
+            && self.locals[point].ty == Ty::Vec
+            && self.locals[bound].ty == Ty::Real
+            && [point, spill, bound].iter().all(|&l| l != var && l != *r && l != *slot);
+        shape.then_some(CandidateLoop {
+            point,
+            array: *array,
+            wraps,
+            scatter: *scatter,
+            slot: *slot,
+            spill,
+            bound,
+        })
     }
 
     pub fn stmts(&self, stmts: &[Stmt]) -> TokenStream {
@@ -280,6 +364,32 @@ impl RustEmitter<'_> {
                 };
                 inner.checked_range_vars.push(*var);
                 let unchecked = inner.stmts(body);
+                if let Some(c) = self.candidate_loop(*var, body) {
+                    // The rows pass of the neighbour search: sixteen candidates at a time on
+                    // the x86-64-v4 copy (runtime/src/candidate_compaction.rs), the same bits.
+                    let (x, list) = (&self.params[c.array].name, &self.params[c.scatter].name);
+                    let (point, bound) = (self.local(c.point), self.local(c.bound));
+                    let (slot, spill) = (self.local(c.slot), self.local(c.spill));
+                    let unwrapped = if c.wraps { quote!(!__PERIODIC) } else { quote!(true) };
+                    return quote!({
+                        let (__start, __end): (u32, u32) = ((#s), (#e));
+                        if __start >= __end || (__end as usize) <= #x.len() {
+                            let __vector = if #unwrapped {
+                                // SAFETY: a launch runs the x86-64-v4 copy only on a CPU with its
+                                // features, as the body copies' dispatch does.
+                                unsafe { #rt::candidate_compaction::append_within(__copy, #x, #point, #bound, (__start, __end), #slot, #spill, &#list) }
+                            } else {
+                                None
+                            };
+                            match __vector {
+                                Some(__slot) => #slot = __slot,
+                                None => for #name in __start..__end { #unchecked },
+                            }
+                        } else {
+                            for #name in __start..__end { #checked }
+                        }
+                    });
+                }
                 let arrays = read.iter().map(|k| &self.params[*k].name);
                 quote!({
                     let (__start, __end): (u32, u32) = ((#s), (#e));
@@ -626,7 +736,8 @@ pub fn kernel_cpu(
         bind.push(quote!(let #nb = __ctx.neighbor_list(#s);));
         copied.push(nb);
     }
-    let rebind = quote!(#(let #copied = #copied;)* let __sdf = __sdf; let __n = __n;);
+    bind.push(quote!(let __copy = __ctx.copy;));
+    let rebind = quote!(#(let #copied = #copied;)* let __sdf = __sdf; let __n = __n; let __copy = __copy;);
     let body = em.stmts(&k.body);
     let run = match (&k.reduce, &k.tail) {
         (Some((op, ty)), Some(tail)) => {

@@ -11,6 +11,7 @@
 extern crate self as adasph_runtime;
 
 pub mod backend;
+pub mod candidate_compaction;
 pub mod cpu_launch;
 pub mod dsl;
 pub mod fields;

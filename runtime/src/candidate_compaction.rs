@@ -1,0 +1,210 @@
+//! The candidate loop of a neighbour search, sixteen candidates at a time with AVX-512.
+//!
+//! The code generator (macros/src/emit_rust.rs, `ForRange`) recognises an innermost loop of
+//! exactly this form, the rows pass of `neighbor_pass`:
+//!
+//! ```text
+//! for j in start..end {
+//!     let r = xi - x[j];                 // or min_image(xi - x[j], period)
+//!     list[min(slot, spill)] = j;
+//!     slot += select(dot(r, r) < bound, 1u32, 0u32);
+//! }
+//! ```
+//!
+//! and on the x86-64-v4 copy of an f32, 3-D, non-periodic body runs [`append_within`]
+//! instead. The loop is branch-free but serial (one candidate per iteration, its store at a
+//! data-dependent slot), which no compiler vectorises: about 15 cycles per candidate on the
+//! benchmark. Here each group of up to 16 candidates is loaded with three masked loads,
+//! de-interleaved, tested in one compare and its accepted indices written with one
+//! compressed, masked store. The memory the loop leaves is the same, to the bit: the accepted
+//! indices at `slot ..`, and at the final slot the last candidate where it was rejected (every
+//! candidate is written there before the test decides whether the slot advances).
+
+use crate::cpu_launch::{KernelCopy, ScatterU32};
+use crate::scalar::{Scalar, ScalarKind};
+use crate::svec::SVec;
+
+/// Run the candidate loop over `start .. end` with AVX-512, returning the final `slot`; or
+/// `None` where this copy, scalar, dimension or range does not allow it (the caller then
+/// runs the loop as written). `bound` is compared with `dot(r, r)` as `<`.
+///
+/// # Safety
+/// `copy` is `X86_64V4` only on a CPU with its features, as for the kernel body copies
+/// (`KernelCopy::runs_here`; `CpuBackend` never runs a copy the CPU lacks). Checking here
+/// would cost a load and a branch per cell of the search.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn append_within<S: Scalar, const D: usize>(
+    copy: KernelCopy,
+    x: &[SVec<S, D>],
+    xi: SVec<S, D>,
+    bound: S,
+    (start, end): (u32, u32),
+    slot: u32,
+    spill: u32,
+    list: &ScatterU32<'_>,
+) -> Option<u32> {
+    if copy != KernelCopy::X86_64V4 || !matches!(S::KIND, ScalarKind::F32) || D != 3 || end as usize > x.len() {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let point = [
+            xi.0[0].to_f64() as f32,
+            xi.0[1].to_f64() as f32,
+            xi.0[2].to_f64() as f32,
+        ];
+        // SAFETY: S is f32 and D is 3, so `x` is `end` or more `[f32; 3]` in a row
+        // (`SVec` is `repr(transparent)`).
+        let coords = unsafe { std::slice::from_raw_parts(x.as_ptr() as *const f32, 3 * x.len()) };
+        // SAFETY: this CPU has the x86-64-v4 features (the caller's contract).
+        Some(unsafe { append_within_avx512(coords, point, bound.to_f64() as f32, start, end, slot, spill, list) })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (xi, bound, start, slot, spill, list);
+        None
+    }
+}
+
+/// The loop as written, for candidates `start .. end` (a group the vector path cannot store).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn append_scalar(
+    coords: &[f32],
+    point: [f32; 3],
+    bound: f32,
+    start: u32,
+    end: u32,
+    mut slot: u32,
+    spill: u32,
+    list: &ScatterU32<'_>,
+) -> u32 {
+    for j in start..end {
+        let k = 3 * j as usize;
+        let r = [point[0] - coords[k], point[1] - coords[k + 1], point[2] - coords[k + 2]];
+        list.store(slot.min(spill), j);
+        slot += ((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) < bound) as u32;
+    }
+    slot
+}
+
+/// Lane k of the x, y or z register (c = 0, 1, 2) takes float 3k + c of the 48 loaded: through
+/// the first permute from the first two registers where 3k + c < 32, else through the second
+/// from the third (`_mm512_permutex2var_ps` picks from 32 floats at a time).
+#[cfg(target_arch = "x86_64")]
+const fn lane_picks() -> [[i32; 16]; 6] {
+    let mut picks = [[0; 16]; 6];
+    let mut c = 0;
+    while c < 3 {
+        let mut k = 0;
+        while k < 16 {
+            let f = 3 * k as i32 + c as i32;
+            if f < 32 {
+                picks[2 * c][k] = f;
+                picks[2 * c + 1][k] = k as i32;
+            } else {
+                picks[2 * c + 1][k] = 16 + f - 32;
+            }
+            k += 1;
+        }
+        c += 1;
+    }
+    picks
+}
+#[cfg(target_arch = "x86_64")]
+static LANE_PICKS: [[i32; 16]; 6] = lane_picks();
+
+/// The mask of the loaded floats `from .. from + 16` among the first `floats`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn load_mask(floats: u32, from: u32) -> u16 {
+    let k = floats.saturating_sub(from).min(16);
+    ((1u32 << k) - 1) as u16
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn append_within_avx512(
+    coords: &[f32],
+    point: [f32; 3],
+    bound: f32,
+    start: u32,
+    end: u32,
+    mut slot: u32,
+    spill: u32,
+    list: &ScatterU32<'_>,
+) -> u32 {
+    use std::arch::x86_64::*;
+    // SAFETY: each row of LANE_PICKS is 16 i32.
+    let pick = |row: usize| unsafe { _mm512_loadu_epi32(LANE_PICKS[row].as_ptr()) };
+    let (x_first, x_second, y_first, y_second, z_first, z_second) =
+        (pick(0), pick(1), pick(2), pick(3), pick(4), pick(5));
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let (px, py, pz) = (
+        _mm512_set1_ps(point[0]),
+        _mm512_set1_ps(point[1]),
+        _mm512_set1_ps(point[2]),
+    );
+    let limit = _mm512_set1_ps(bound);
+    let stored = list.0.len();
+    let mut s = start;
+    while s < end {
+        let n = (end - s).min(16);
+        if slot.saturating_add(n) > spill || spill as usize >= stored {
+            // Stores that `min(slot, spill)` or the list's end would redirect: as written.
+            return append_scalar(coords, point, bound, s, end, slot, spill, list);
+        }
+        let floats = 3 * n;
+        // SAFETY: `s + n <= end <= coords.len() / 3`; masked-off lanes are not read.
+        let (a, b, c) = unsafe {
+            let base = coords.as_ptr().add(3 * s as usize);
+            (
+                _mm512_maskz_loadu_ps(load_mask(floats, 0), base),
+                _mm512_maskz_loadu_ps(load_mask(floats, 16), base.add(16)),
+                _mm512_maskz_loadu_ps(load_mask(floats, 32), base.add(32)),
+            )
+        };
+        let dx = _mm512_sub_ps(
+            px,
+            _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x_first, b), x_second, c),
+        );
+        let dy = _mm512_sub_ps(
+            py,
+            _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y_first, b), y_second, c),
+        );
+        let dz = _mm512_sub_ps(
+            pz,
+            _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z_first, b), z_second, c),
+        );
+        // dot(r, r) as `SVec::dot` sums it: (x^2 + y^2) + z^2, no fused multiply-add.
+        let d2 = _mm512_add_ps(
+            _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+            _mm512_mul_ps(dz, dz),
+        );
+        let group = ((1u32 << n) - 1) as u16;
+        let accepted = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(group, d2, limit);
+        let indices = _mm512_add_epi32(_mm512_set1_epi32(s as i32), iota);
+        // Compressed in a register, then a masked store: a compressing store to memory is
+        // microcoded on AMD Zen 4 and 5 (a fifth of the pass's time).
+        let count = (accepted as u32).count_ones();
+        let packed = _mm512_maskz_compress_epi32(accepted, indices);
+        // SAFETY: `slot + count <= slot + n <= spill < stored`: the accepted indices land in
+        // the list. The atomics are plain u32 in memory; no other iteration writes this
+        // particle's slots.
+        unsafe {
+            let at = list.0.as_ptr().add(slot as usize) as *mut i32;
+            _mm512_mask_storeu_epi32(at, ((1u32 << count) - 1) as u16, packed);
+        }
+        slot += count;
+        if accepted & (1 << (n - 1)) == 0 {
+            // The loop writes each candidate at the current slot: a rejected last one stays.
+            list.store(slot, s + n - 1);
+        }
+        s += n;
+    }
+    slot
+}
