@@ -365,8 +365,9 @@ impl RustEmitter<'_> {
                 inner.checked_range_vars.push(*var);
                 let unchecked = inner.stmts(body);
                 if let Some(c) = self.candidate_loop(*var, body) {
-                    // The rows pass of the neighbour search: sixteen candidates at a time on
-                    // the x86-64-v4 copy (runtime/src/candidate_compaction.rs), the same bits.
+                    // The rows pass of the neighbour search: eight or sixteen candidates at a
+                    // time on the x86-64-v3 and v4 copies (runtime/src/candidate_compaction.rs),
+                    // the same bits.
                     let (x, list) = (&self.params[c.array].name, &self.params[c.scatter].name);
                     let (point, bound) = (self.local(c.point), self.local(c.bound));
                     let (slot, spill) = (self.local(c.slot), self.local(c.spill));
@@ -375,8 +376,8 @@ impl RustEmitter<'_> {
                         let (__start, __end): (u32, u32) = ((#s), (#e));
                         if __start >= __end || (__end as usize) <= #x.len() {
                             let __vector = if #unwrapped {
-                                // SAFETY: a launch runs the x86-64-v4 copy only on a CPU with its
-                                // features, as the body copies' dispatch does.
+                                // SAFETY: a launch runs the x86-64-v3 and v4 copies only on a CPU
+                                // with their features, as the body copies' dispatch does.
                                 unsafe { #rt::candidate_compaction::append_within(__copy, #x, #point, #bound, (__start, __end), #slot, #spill, &#list) }
                             } else {
                                 None

@@ -1,4 +1,5 @@
-//! The candidate loop of a neighbour search, sixteen candidates at a time with AVX-512.
+//! The candidate loop of a neighbour search, eight (AVX2) or sixteen (AVX-512) candidates at
+//! a time.
 //!
 //! The code generator (macros/src/emit_rust.rs, `ForRange`) recognises an innermost loop of
 //! exactly this form, the rows pass of `neighbor_pass`:
@@ -11,25 +12,32 @@
 //! }
 //! ```
 //!
-//! and on the x86-64-v4 copy of an f32, 3-D, non-periodic body runs [`append_within`]
-//! instead. The loop is branch-free but serial (one candidate per iteration, its store at a
-//! data-dependent slot), which no compiler vectorises: about 15 cycles per candidate on the
-//! benchmark. Here each group of up to 16 candidates is loaded with three masked loads,
-//! de-interleaved, tested in one compare and its accepted indices written with one
-//! compressed, masked store. The memory the loop leaves is the same, to the bit: the accepted
+//! and on the x86-64-v3 and x86-64-v4 copies of an f32, 3-D, non-periodic body runs
+//! [`append_within`] instead. The loop is branch-free but serial (one candidate per
+//! iteration, its store at a data-dependent slot), which no compiler vectorises: about 15
+//! cycles per candidate on the benchmark. Here each group of candidates is loaded with three
+//! loads, de-interleaved, tested in one compare and its accepted indices packed in a register
+//! and stored at once. The memory the loop leaves is the same, to the bit: the accepted
 //! indices at `slot ..`, and at the final slot the last candidate where it was rejected (every
 //! candidate is written there before the test decides whether the slot advances).
+//!
+//! The AVX2 loop rewrites up to eight slots from `slot` on with what they held where the
+//! loop writes fewer: the slots up to `spill` belong to the invocation, since the loop as
+//! written writes all of them when every candidate is accepted (a kernel whose rows overlap
+//! would race in its scalar form too).
 
 use crate::cpu_launch::{KernelCopy, ScatterU32};
 use crate::scalar::{Scalar, ScalarKind};
 use crate::svec::SVec;
+#[cfg(target_arch = "x86_64")]
+use std::sync::atomic::Ordering;
 
 /// Run the candidate loop over `start .. end` with AVX-512, returning the final `slot`; or
 /// `None` where this copy, scalar, dimension or range does not allow it (the caller then
 /// runs the loop as written). `bound` is compared with `dot(r, r)` as `<`.
 ///
 /// # Safety
-/// `copy` is `X86_64V4` only on a CPU with its features, as for the kernel body copies
+/// `copy` is `X86_64V3` or `X86_64V4` only on a CPU with its features, as for the kernel body copies
 /// (`KernelCopy::runs_here`; `CpuBackend` never runs a copy the CPU lacks). Checking here
 /// would cost a load and a branch per cell of the search.
 #[inline(always)]
@@ -44,7 +52,8 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
     spill: u32,
     list: &ScatterU32<'_>,
 ) -> Option<u32> {
-    if copy != KernelCopy::X86_64V4 || !matches!(S::KIND, ScalarKind::F32) || D != 3 || end as usize > x.len() {
+    let vector = matches!(copy, KernelCopy::X86_64V3 | KernelCopy::X86_64V4);
+    if !vector || !matches!(S::KIND, ScalarKind::F32) || D != 3 || end as usize > x.len() {
         return None;
     }
     #[cfg(target_arch = "x86_64")]
@@ -57,8 +66,15 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
         // SAFETY: S is f32 and D is 3, so `x` is `end` or more `[f32; 3]` in a row
         // (`SVec` is `repr(transparent)`).
         let coords = unsafe { std::slice::from_raw_parts(x.as_ptr() as *const f32, 3 * x.len()) };
-        // SAFETY: this CPU has the x86-64-v4 features (the caller's contract).
-        Some(unsafe { append_within_avx512(coords, point, bound.to_f64() as f32, start, end, slot, spill, list) })
+        let bound = bound.to_f64() as f32;
+        // SAFETY: this CPU has the features of `copy` (the caller's contract).
+        Some(unsafe {
+            if copy == KernelCopy::X86_64V4 {
+                append_within_avx512(coords, point, bound, start, end, slot, spill, list)
+            } else {
+                append_within_avx2(coords, point, bound, start, end, slot, spill, list)
+            }
+        })
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -204,6 +220,140 @@ fn append_within_avx512(
             // The loop writes each candidate at the current slot: a rejected last one stays.
             list.store(slot, s + n - 1);
         }
+        s += n;
+    }
+    slot
+}
+
+/// Lane k of `COMPRESS_PICKS[m]` is the k-th set bit of the 8-bit mask m (0 past the last).
+#[cfg(target_arch = "x86_64")]
+const fn compress_picks() -> [u64; 256] {
+    let mut picks = [0u64; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut lane, mut k) = (0, 0);
+        while lane < 8 {
+            if m & (1 << lane) != 0 {
+                picks[m] |= (lane as u64) << (8 * k);
+                k += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    picks
+}
+#[cfg(target_arch = "x86_64")]
+static COMPRESS_PICKS: [u64; 256] = compress_picks();
+
+/// The same loop eight candidates at a time with AVX2 (the x86-64-v3 copy). AVX2 has no
+/// compress: the accepted lanes' positions come from a 2 KB table indexed by the compare's
+/// bitmask. Three loads of eight floats hold eight candidates' x, y, z interleaved; float
+/// 3k + c sits in register (3k + c) / 8, so two blends gather one coordinate's eight floats
+/// into one register and one permute puts them in order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn append_within_avx2(
+    coords: &[f32],
+    point: [f32; 3],
+    bound: f32,
+    start: u32,
+    end: u32,
+    mut slot: u32,
+    spill: u32,
+    list: &ScatterU32<'_>,
+) -> u32 {
+    use std::arch::x86_64::*;
+    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    // After the blends, lane p of coordinate c's register holds candidate (8r + p - c) / 3
+    // for the register r with 8r + p = c (mod 3); these put candidate k at lane k.
+    let order_x = _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5);
+    let order_y = _mm256_setr_epi32(1, 4, 7, 2, 5, 0, 3, 6);
+    let order_z = _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7);
+    let (px, py, pz) = (
+        _mm256_set1_ps(point[0]),
+        _mm256_set1_ps(point[1]),
+        _mm256_set1_ps(point[2]),
+    );
+    let limit = _mm256_set1_ps(bound);
+    let stored = list.0.len();
+    let candidates = (coords.len() / 3) as u32;
+    let mut s = start;
+    while s < end {
+        let n = (end - s).min(8);
+        if slot.saturating_add(n) > spill || spill as usize >= stored {
+            // Stores that `min(slot, spill)` or the list's end would redirect: as written.
+            return append_scalar(coords, point, bound, s, end, slot, spill, list);
+        }
+        // SAFETY: `s + n <= end <= candidates`: whole loads where eight candidates remain in
+        // the array (lanes past `n` are read but never accepted), masked loads otherwise.
+        let (a, b, c) = unsafe {
+            let base = coords.as_ptr().add(3 * s as usize);
+            if s + 8 <= candidates {
+                (
+                    _mm256_loadu_ps(base),
+                    _mm256_loadu_ps(base.add(8)),
+                    _mm256_loadu_ps(base.add(16)),
+                )
+            } else {
+                let floats = _mm256_set1_epi32(3 * n as i32);
+                let lanes = |from: i32| _mm256_cmpgt_epi32(floats, _mm256_add_epi32(iota, _mm256_set1_epi32(from)));
+                (
+                    _mm256_maskload_ps(base, lanes(0)),
+                    _mm256_maskload_ps(base.add(8), lanes(8)),
+                    _mm256_maskload_ps(base.add(16), lanes(16)),
+                )
+            }
+        };
+        let xs = _mm256_permutevar8x32_ps(_mm256_blend_ps::<0x24>(_mm256_blend_ps::<0x92>(a, b), c), order_x);
+        let ys = _mm256_permutevar8x32_ps(_mm256_blend_ps::<0x49>(_mm256_blend_ps::<0x24>(a, b), c), order_y);
+        let zs = _mm256_permutevar8x32_ps(_mm256_blend_ps::<0x92>(_mm256_blend_ps::<0x49>(a, b), c), order_z);
+        let (dx, dy, dz) = (_mm256_sub_ps(px, xs), _mm256_sub_ps(py, ys), _mm256_sub_ps(pz, zs));
+        // dot(r, r) as `SVec::dot` sums it: (x^2 + y^2) + z^2, no fused multiply-add.
+        let d2 = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+            _mm256_mul_ps(dz, dz),
+        );
+        let group = (1u32 << n) - 1;
+        let accepted = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, limit)) as u32 & group;
+        let count = accepted.count_ones();
+        let last = s + n - 1;
+        let last_accepted = (accepted >> (n - 1)) & 1;
+        let picks = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(COMPRESS_PICKS[accepted as usize] as i64));
+        let keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(count as i32), iota);
+        let packed = _mm256_blendv_epi8(
+            _mm256_set1_epi32(last as i32),
+            _mm256_add_epi32(picks, _mm256_set1_epi32(s as i32)),
+            keep,
+        );
+        let top = count - last_accepted;
+        if slot.saturating_add(8) <= spill {
+            // The eight slots from `slot` on are the invocation's (see the module's notes):
+            // read them, put the lanes the loop writes (`0 ..= top`) over them and store all
+            // eight. A masked store instead costs more than the scalar loop on AMD Zen 3.
+            let written = _mm256_cmpgt_epi32(_mm256_set1_epi32(top as i32 + 1), iota);
+            // SAFETY: `slot + 8 <= spill < stored`. The atomics are plain u32 in memory; no
+            // other invocation reads or writes the slots up to `spill`.
+            unsafe {
+                let at = list.0.as_ptr().add(slot as usize) as *mut __m256i;
+                let before = _mm256_loadu_si256(at);
+                _mm256_storeu_si256(at, _mm256_blendv_epi8(before, packed, written));
+            }
+        } else {
+            let mut lanes = [0u32; 8];
+            // SAFETY: `lanes` is eight u32.
+            unsafe { _mm256_storeu_si256(lanes.as_mut_ptr() as *mut __m256i, packed) };
+            // Lane k goes to slot + min(k, top): the accepted indices in order, then the last
+            // candidate, stored again, at the slot after them where it was rejected (as the
+            // loop leaves it) or over itself where it was accepted.
+            for (k, &index) in lanes.iter().enumerate() {
+                // SAFETY: `slot + top <= slot + n <= spill < stored`.
+                unsafe { list.0.get_unchecked((slot + (k as u32).min(top)) as usize) }.store(index, Ordering::Relaxed);
+            }
+        }
+        slot += count;
         s += n;
     }
     slot

@@ -1,4 +1,4 @@
-//! The AVX-512 candidate loop (`candidate_compaction::append_within`) against the loop it
+//! The AVX2 and AVX-512 candidate loops (`candidate_compaction::append_within`) against the loop it
 //! replaces, written out here: the same final slot and the same list memory, to the bit, for
 //! ranges of every length up to three groups of 16, with room to spare, with the spill slot
 //! reached inside a group, with a list shorter than the spill slot, and with the last
@@ -46,11 +46,27 @@ fn points(n: usize, seed: u64) -> Vec<SVec<f32, 3>> {
 }
 
 #[test]
-fn avx512_loop_leaves_the_written_loops_memory() {
-    if !KernelCopy::X86_64V4.runs_here() {
-        eprintln!("skipped: this CPU lacks the x86-64-v4 features");
-        return;
+fn vector_loops_leave_the_written_loops_memory() {
+    for copy in vector_copies() {
+        leaves_the_written_loops_memory(copy);
     }
+}
+
+/// The copies with a vector loop (AVX2, AVX-512) this CPU runs.
+fn vector_copies() -> Vec<KernelCopy> {
+    let copies: Vec<KernelCopy> = [KernelCopy::X86_64V3, KernelCopy::X86_64V4]
+        .into_iter()
+        .filter(|c| c.runs_here())
+        .collect();
+    for copy in [KernelCopy::X86_64V3, KernelCopy::X86_64V4] {
+        if !copies.contains(&copy) {
+            eprintln!("skipped for {}: this CPU lacks its features", copy.name());
+        }
+    }
+    copies
+}
+
+fn leaves_the_written_loops_memory(copy: KernelCopy) {
     let x = points(200, 0x9e37_79b9_7f4a_7c15);
     let mut u = Uniform(12345);
     let mut cases = 0;
@@ -74,11 +90,16 @@ fn avx512_loop_leaves_the_written_loops_memory() {
             let mut got = vec![u32::MAX; list_len];
             let got_slot = {
                 let atomics = ScatterU32(as_atomic_u32(&mut got));
-                // SAFETY: the CPU has the x86-64-v4 features (checked above).
-                unsafe { append_within(KernelCopy::X86_64V4, &x, xi, bound, (start, end), slot, spill, &atomics) }
+                // SAFETY: the CPU has the copy's features (`vector_copies`).
+                unsafe { append_within(copy, &x, xi, bound, (start, end), slot, spill, &atomics) }
             };
-            assert_eq!(got_slot, Some(expected_slot), "final slot, len {len}, trial {trial}");
-            assert_eq!(got, expected, "list memory, len {len}, trial {trial}");
+            let name = copy.name();
+            assert_eq!(
+                got_slot,
+                Some(expected_slot),
+                "{name}: final slot, len {len}, trial {trial}"
+            );
+            assert_eq!(got, expected, "{name}: list memory, len {len}, trial {trial}");
             cases += 1;
             if expected_slot > slot && expected_slot - slot == len && len > 0 {
                 last_accepted += 1;
@@ -105,37 +126,39 @@ fn avx512_loop_leaves_the_written_loops_memory() {
 
 #[test]
 fn other_copies_scalars_and_ranges_run_the_loop_as_written() {
-    // SAFETY (every call below): each returns before any AVX-512 instruction, on any CPU.
+    // SAFETY (every call below): each returns before any vector instruction, on any CPU.
     let x = points(40, 7);
     let mut storage = vec![0u32; 64];
     let list = ScatterU32(as_atomic_u32(&mut storage));
     let xi = x[3];
-    for copy in [KernelCopy::Baseline, KernelCopy::X86_64V3] {
-        assert_eq!(unsafe { append_within(copy, &x, xi, 0.1, (0, 40), 0, 63, &list) }, None);
+    assert_eq!(
+        unsafe { append_within(KernelCopy::Baseline, &x, xi, 0.1, (0, 40), 0, 63, &list) },
+        None
+    );
+    for copy in [KernelCopy::X86_64V3, KernelCopy::X86_64V4] {
+        // Past the array: the caller's checked loop reports it.
+        assert_eq!(unsafe { append_within(copy, &x, xi, 0.1, (0, 41), 0, 63, &list) }, None);
+        let x64: Vec<SVec<f64, 3>> = x.iter().map(|p| SVec(p.0.map(f64::from))).collect();
+        assert_eq!(
+            unsafe { append_within(copy, &x64, x64[3], 0.1, (0, 40), 0, 63, &list) },
+            None
+        );
+        let x2: Vec<SVec<f32, 2>> = x.iter().map(|p| SVec([p.0[0], p.0[1]])).collect();
+        assert_eq!(
+            unsafe { append_within(copy, &x2, x2[3], 0.1, (0, 40), 0, 63, &list) },
+            None
+        );
     }
-    // Past the array: the caller's checked loop reports it.
-    assert_eq!(
-        unsafe { append_within(KernelCopy::X86_64V4, &x, xi, 0.1, (0, 41), 0, 63, &list) },
-        None
-    );
-    let x64: Vec<SVec<f64, 3>> = x.iter().map(|p| SVec(p.0.map(f64::from))).collect();
-    assert_eq!(
-        unsafe { append_within(KernelCopy::X86_64V4, &x64, x64[3], 0.1, (0, 40), 0, 63, &list) },
-        None
-    );
-    let x2: Vec<SVec<f32, 2>> = x.iter().map(|p| SVec([p.0[0], p.0[1]])).collect();
-    assert_eq!(
-        unsafe { append_within(KernelCopy::X86_64V4, &x2, x2[3], 0.1, (0, 40), 0, 63, &list) },
-        None
-    );
 }
 
 #[test]
 fn candidates_at_exactly_the_bound_are_rejected_as_written() {
-    if !KernelCopy::X86_64V4.runs_here() {
-        eprintln!("skipped: this CPU lacks the x86-64-v4 features");
-        return;
+    for copy in vector_copies() {
+        rejects_the_bound_as_written(copy);
     }
+}
+
+fn rejects_the_bound_as_written(copy: KernelCopy) {
     // A lattice of spacing 1/8 (exact in f32): from a lattice point, the six nearest lie at
     // squared distance exactly 1/64 and the twelve next at exactly 2/64.
     let x: Vec<SVec<f32, 3>> = (0..216)
@@ -155,8 +178,8 @@ fn candidates_at_exactly_the_bound_are_rejected_as_written() {
         let mut got = vec![u32::MAX; 300];
         let got_slot = {
             let atomics = ScatterU32(as_atomic_u32(&mut got));
-            // SAFETY: the CPU has the x86-64-v4 features (checked above).
-            unsafe { append_within(KernelCopy::X86_64V4, &x, xi, bound, (0, 216), 0, 299, &atomics) }
+            // SAFETY: the CPU has the copy's features (`vector_copies`).
+            unsafe { append_within(copy, &x, xi, bound, (0, 216), 0, 299, &atomics) }
         };
         assert_eq!(got_slot, Some(expected_slot));
         assert_eq!(got, expected);

@@ -1,6 +1,6 @@
 //! The rows pass of the neighbour search, written as a DSL kernel: the CPU backend's
-//! x86-64-v4 copy runs its candidate loop sixteen at a time (runtime/src/candidate_compaction.rs),
-//! the other copies as written. Every copy must leave the same counts and the same row
+//! x86-64-v3 and v4 copies run its candidate loop eight and sixteen at a time
+//! (runtime/src/candidate_compaction.rs), the baseline copy as written. Every copy must leave the same counts and the same row
 //! memory, and the counts must be the brute-force counts of candidates strictly within the
 //! radius; rows narrower than some counts exercise the spill slot. The same kernel with
 //! `<=` is not the recognised loop and must count the candidates at the radius too.
@@ -144,8 +144,13 @@ fn brute_force(k: usize, touching: bool) -> u32 {
 #[test]
 fn every_copy_writes_the_rows_the_loop_says() {
     let copies: Vec<KernelCopy> = KernelCopy::ALL.into_iter().filter(|c| c.runs_here()).collect();
-    if !copies.contains(&KernelCopy::X86_64V4) {
-        eprintln!("note: this CPU lacks x86-64-v4; the vector candidate loop is not tested here");
+    for copy in [KernelCopy::X86_64V3, KernelCopy::X86_64V4] {
+        if !copies.contains(&copy) {
+            eprintln!(
+                "note: this CPU lacks {}; its candidate loop is not tested here",
+                copy.name()
+            );
+        }
     }
     for (kernel, touching) in [(&close_rows, false), (&close_or_touching_rows, true)] {
         let (counts, memory) = rows(KernelCopy::Baseline, kernel);
