@@ -29,16 +29,15 @@
 use crate::cpu_launch::{KernelCopy, ScatterU32};
 use crate::scalar::{Scalar, ScalarKind};
 use crate::svec::SVec;
-#[cfg(target_arch = "x86_64")]
-use std::sync::atomic::Ordering;
 
-/// Run the candidate loop over `start .. end` with AVX-512, returning the final `slot`; or
+/// Run the candidate loop over `start .. end` with AVX2 (`X86_64V3`) or AVX-512 (`X86_64V4`),
+/// returning the final `slot`; or
 /// `None` where this copy, scalar, dimension or range does not allow it (the caller then
 /// runs the loop as written). `bound` is compared with `dot(r, r)` as `<`.
 ///
 /// # Safety
-/// `copy` is `X86_64V3` or `X86_64V4` only on a CPU with its features, as for the kernel body copies
-/// (`KernelCopy::runs_here`; `CpuBackend` never runs a copy the CPU lacks). Checking here
+/// `copy` is `X86_64V3` or `X86_64V4` only on a CPU with its features, as for the kernel
+/// body copies (`KernelCopy::runs_here`; `CpuBackend` never runs a copy the CPU lacks). Checking here
 /// would cost a load and a branch per cell of the search.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -67,7 +66,6 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
         // (`SVec` is `repr(transparent)`).
         let coords = unsafe { std::slice::from_raw_parts(x.as_ptr() as *const f32, 3 * x.len()) };
         let bound = bound.to_f64() as f32;
-        // SAFETY: this CPU has the features of `copy` (the caller's contract).
         let search = Search {
             coords,
             point,
@@ -75,6 +73,7 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
             spill,
             list,
         };
+        // SAFETY: this CPU has the features of `copy` (the caller's contract).
         Some(unsafe {
             if copy == KernelCopy::X86_64V4 {
                 append_within_avx512(&search, start, end, slot)
@@ -282,8 +281,9 @@ fn append_within_avx2(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u
     let mut s = start;
     while s < end {
         let n = (end - s).min(8);
-        if slot.saturating_add(n) > spill || spill as usize >= stored {
-            // Stores that `min(slot, spill)` or the list's end would redirect: as written.
+        if slot.saturating_add(8) > spill || spill as usize >= stored {
+            // Fewer than eight slots before the spill slot, or a list ending before it: as
+            // written.
             return append_scalar(search, s, end, slot);
         }
         // SAFETY: `s + n <= end <= candidates`: whole loads where eight candidates remain in
@@ -321,36 +321,24 @@ fn append_within_avx2(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u
         let last = s + n - 1;
         let last_accepted = (accepted >> (n - 1)) & 1;
         let picks = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(COMPRESS_PICKS[accepted as usize] as i64));
+        // The accepted indices in order, then the last candidate in every lane: where it was
+        // rejected the loop leaves it at the slot after the accepted ones.
         let keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(count as i32), iota);
         let packed = _mm256_blendv_epi8(
             _mm256_set1_epi32(last as i32),
             _mm256_add_epi32(picks, _mm256_set1_epi32(s as i32)),
             keep,
         );
-        let top = count - last_accepted;
-        if slot.saturating_add(8) <= spill {
-            // The eight slots from `slot` on are the invocation's (see the module's notes):
-            // read them, put the lanes the loop writes (`0 ..= top`) over them and store all
-            // eight. A masked store instead costs more than the scalar loop on AMD Zen 3.
-            let written = _mm256_cmpgt_epi32(_mm256_set1_epi32(top as i32 + 1), iota);
-            // SAFETY: `slot + 8 <= spill < stored`. The atomics are plain u32 in memory; no
-            // other invocation reads or writes the slots up to `spill`.
-            unsafe {
-                let at = list.0.as_ptr().add(slot as usize) as *mut __m256i;
-                let before = _mm256_loadu_si256(at);
-                _mm256_storeu_si256(at, _mm256_blendv_epi8(before, packed, written));
-            }
-        } else {
-            let mut lanes = [0u32; 8];
-            // SAFETY: `lanes` is eight u32.
-            unsafe { _mm256_storeu_si256(lanes.as_mut_ptr() as *mut __m256i, packed) };
-            // Lane k goes to slot + min(k, top): the accepted indices in order, then the last
-            // candidate, stored again, at the slot after them where it was rejected (as the
-            // loop leaves it) or over itself where it was accepted.
-            for (k, &index) in lanes.iter().enumerate() {
-                // SAFETY: `slot + top <= slot + n <= spill < stored`.
-                unsafe { list.0.get_unchecked((slot + (k as u32).min(top)) as usize) }.store(index, Ordering::Relaxed);
-            }
+        // The eight slots from `slot` on are the invocation's (see the module's notes): read
+        // them, put the lanes the loop writes (`0 ..= count - last_accepted`) over them and
+        // store all eight. A masked store instead costs more than the scalar loop on AMD Zen 3.
+        let written = _mm256_cmpgt_epi32(_mm256_set1_epi32((count - last_accepted) as i32 + 1), iota);
+        // SAFETY: `slot + 8 <= spill < stored`. The atomics are plain u32 in memory; no other
+        // invocation reads or writes the slots up to `spill`.
+        unsafe {
+            let at = list.0.as_ptr().add(slot as usize) as *mut __m256i;
+            let before = _mm256_loadu_si256(at);
+            _mm256_storeu_si256(at, _mm256_blendv_epi8(before, packed, written));
         }
         slot += count;
         s += n;
