@@ -50,6 +50,7 @@ macro_rules! kernel {
             uses_sdf: false,
             wgsl_body: "",
             calls: &[],
+            cpu_batched_loops: 0,
             cpu_f32_2: $f::<f32, 2>,
             cpu_f32_3: $f::<f32, 3>,
             cpu_f64_2: $f::<f64, 2>,

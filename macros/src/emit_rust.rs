@@ -15,10 +15,13 @@ pub struct RustEmitter<'a> {
     /// Range loop variables whose loop checked its whole range against the arrays and
     /// fields read at it (`ForRange` below): those reads are unchecked.
     pub checked_range_vars: Vec<LocalId>,
+    /// Reads of the own set's fields at `i` are locals read once before the loop (a batched
+    /// neighbour loop, pair_batch.rs: a bounds check in it would stop its vectorisation).
+    pub own_reads_hoisted: bool,
 }
 
 /// Calls `f` on every expression of `stmts`, nested ones included.
-fn visit_stmts(stmts: &[Stmt], f: &mut impl FnMut(&Expr)) {
+pub(crate) fn visit_stmts(stmts: &[Stmt], f: &mut impl FnMut(&Expr)) {
     for s in stmts {
         match s {
             Stmt::Let { init, .. } => visit_expr(init, f),
@@ -101,14 +104,18 @@ pub fn neighbor_vars(stmts: &[Stmt]) -> Vec<LocalId> {
     vars
 }
 
-fn out_ident(p: &Param) -> syn::Ident {
+pub(crate) fn out_ident(p: &Param) -> syn::Ident {
     format_ident!("__out_{}", p.name)
 }
-fn col_ident(p: &Param) -> syn::Ident {
+pub(crate) fn col_ident(p: &Param) -> syn::Ident {
     format_ident!("__col_{}", p.name)
 }
+/// The value of field `p` at `i`, read before a batched neighbour loop.
+pub(crate) fn own_read_ident(p: &Param) -> syn::Ident {
+    format_ident!("__own_{}", p.name)
+}
 /// The list position of neighbour loop variable `var` (a `usize`).
-fn pair_ident(var: LocalId) -> syn::Ident {
+pub(crate) fn pair_ident(var: LocalId) -> syn::Ident {
     format_ident!("__pair{}", var)
 }
 
@@ -139,7 +146,7 @@ impl RustEmitter<'_> {
         })
     }
 
-    fn zero(&self, t: Ty) -> TokenStream {
+    pub(crate) fn zero(&self, t: Ty) -> TokenStream {
         let rt = self.rt;
         match t {
             Ty::Real => quote!(<__S as #rt::Scalar>::ZERO),
@@ -247,11 +254,11 @@ impl RustEmitter<'_> {
         quote!(#(#items)*)
     }
 
-    fn local(&self, id: LocalId) -> syn::Ident {
+    pub(crate) fn local(&self, id: LocalId) -> syn::Ident {
         self.locals[id].name.clone()
     }
 
-    fn stmt(&self, s: &Stmt) -> TokenStream {
+    pub(crate) fn stmt(&self, s: &Stmt) -> TokenStream {
         let rt = self.rt;
         match s {
             Stmt::Let { local, init } => {
@@ -337,11 +344,17 @@ impl RustEmitter<'_> {
                 pairs.dedup();
                 let fields = fields.iter().map(|k| &self.params[*k].name);
                 let pairs = pairs.iter().map(|k| &self.params[*k].name);
+                // A loop with costly pair terms runs in batches (pair_batch.rs), the same bits.
+                let run = match self.batched_neighbor_loop(*var, body) {
+                    Some(batched) => batched,
+                    None => quote!(for (#pair, #name) in (__lo..__hi).zip(__list[__lo..__hi].iter().copied()) { #b }),
+                };
                 quote!({
                     let (__lo, __hi) = #nb.range(i);
+                    let __list = #nb.list();
                     #( #rt::cpu_launch::neighbors_within(#nb.top(), #fields.len()); )*
                     #( #rt::cpu_launch::pairs_within(__hi, #pairs.len()); )*
-                    for (#pair, #name) in (__lo..__hi).zip(#nb.list()[__lo..__hi].iter().copied()) { #b }
+                    #run
                 })
             }
             Stmt::ForRange { var, start, end, body } => {
@@ -406,7 +419,7 @@ impl RustEmitter<'_> {
         }
     }
 
-    fn binary(&self, op: BinOp, l: TokenStream, lt: Ty, r: TokenStream, rt_: Ty, span: Span) -> TokenStream {
+    pub(crate) fn binary(&self, op: BinOp, l: TokenStream, lt: Ty, r: TokenStream, rt_: Ty, span: Span) -> TokenStream {
         let rt = self.rt;
         let int = matches!(lt, Ty::U32 | Ty::I32) && (rt_.is_int() || matches!(op, BinOp::Shl | BinOp::Shr));
         if int {
@@ -499,6 +512,10 @@ impl RustEmitter<'_> {
                         // SAFETY: the neighbour loop checked every entry of its range against
                         // this field's length (`neighbors_within`).
                         quote_spanned!(span=> (*unsafe { #n.get_unchecked((#i) as usize) }))
+                    }
+                    Kind::Field if self.own_reads_hoisted && p.set.is_none() && matches!(idx.kind, ExprKind::I) => {
+                        let n = own_read_ident(p);
+                        quote_spanned!(span=> #n)
                     }
                     Kind::Field | Kind::Array if matches!(idx.kind, ExprKind::Local(v) if self.checked_range_vars.contains(&v)) =>
                     {
@@ -656,6 +673,19 @@ impl RustEmitter<'_> {
     }
 }
 
+/// The number of the kernel's loops the CPU code runs in batches (pair_batch.rs).
+pub fn batched_loop_count(k: &Kernel, rt: &TokenStream) -> u32 {
+    let em = RustEmitter {
+        rt,
+        params: &k.params,
+        locals: &k.locals,
+        neighbor_vars: neighbor_vars(&k.body),
+        checked_range_vars: Vec::new(),
+        own_reads_hoisted: false,
+    };
+    crate::pair_batch::batched_loops(&em, &k.body)
+}
+
 /// The generated CPU function pair of a kernel.
 pub fn kernel_cpu(
     k: &Kernel,
@@ -669,6 +699,7 @@ pub fn kernel_cpu(
         locals: &k.locals,
         neighbor_vars: neighbor_vars(&k.body),
         checked_range_vars: Vec::new(),
+        own_reads_hoisted: false,
     };
     let mut bind = Vec::new();
     let mut outs = Vec::new();
@@ -895,6 +926,7 @@ pub fn func_cpu(f: &Func, rt: &TokenStream) -> TokenStream {
         locals: &f.locals,
         neighbor_vars: Vec::new(),
         checked_range_vars: Vec::new(),
+        own_reads_hoisted: false,
     };
     let args = f.args.iter().map(|id| {
         let n = &f.locals[*id].name;

@@ -7,6 +7,7 @@ mod builtins;
 mod emit_rust;
 mod emit_wgsl;
 mod ir;
+mod pair_batch;
 mod parse;
 mod runtime_path;
 
@@ -122,6 +123,7 @@ fn kernel_impl(attr: Tokens, f: &syn::ItemFn) -> syn::Result<Tokens> {
         }
     });
     let uses_sdf = k.uses_sdf;
+    let batched = emit_rust::batched_loop_count(&k, &rt);
     let calls = k.funcs.iter().map(|p| {
         let m = func_meta_path(p, false);
         quote!(&#m)
@@ -140,6 +142,7 @@ fn kernel_impl(attr: Tokens, f: &syn::ItemFn) -> syn::Result<Tokens> {
             uses_sdf: #uses_sdf,
             wgsl_body: #wgsl_body,
             calls: &[#(#calls),*],
+            cpu_batched_loops: #batched,
             cpu_f32_2: #cpu_name::<f32, 2>,
             cpu_f32_3: #cpu_name::<f32, 3>,
             cpu_f64_2: #cpu_name::<f64, 2>,

@@ -124,6 +124,9 @@ pub struct KernelMeta {
     pub wgsl_body: &'static str,
     /// The `#[func]` helpers the body calls directly.
     pub calls: &'static [&'static FuncMeta],
+    /// The loops of the body the CPU code runs in batches of pairs, vectorised (the loops
+    /// whose pair terms cost a division or a square root; docs/dsl.md).
+    pub cpu_batched_loops: u32,
     pub cpu_f32_2: CpuKernelFn<f32, 2>,
     pub cpu_f32_3: CpuKernelFn<f32, 3>,
     pub cpu_f64_2: CpuKernelFn<f64, 2>,

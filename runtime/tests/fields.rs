@@ -54,6 +54,7 @@ macro_rules! kernel {
             uses_sdf: false,
             wgsl_body: "",
             calls: &[],
+            cpu_batched_loops: 0,
             cpu_f32_2: no_cpu::<f32, 2>,
             cpu_f32_3: no_cpu::<f32, 3>,
             cpu_f64_2: no_cpu::<f64, 2>,
