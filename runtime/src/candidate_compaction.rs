@@ -66,19 +66,13 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
         // (`SVec` is `repr(transparent)`).
         let coords = unsafe { std::slice::from_raw_parts(x.as_ptr() as *const f32, 3 * x.len()) };
         let bound = bound.to_f64() as f32;
-        let search = Search {
-            coords,
-            point,
-            bound,
-            spill,
-            list,
-        };
+        let search = Search { coords, spill, list };
         // SAFETY: this CPU has the features of `copy` (the caller's contract).
         Some(unsafe {
             if copy == KernelCopy::X86_64V4 {
-                append_within_avx512(&search, start, end, slot)
+                append_within_avx512(&search, point, bound, (start, end), slot)
             } else {
-                append_within_avx2(&search, start, end, slot)
+                append_within_avx2(&search, point, bound, (start, end), slot)
             }
         })
     }
@@ -89,13 +83,13 @@ pub unsafe fn append_within<S: Scalar, const D: usize>(
     }
 }
 
-/// One particle's search: the candidates' coordinates (x, y, z of each in a row), the
-/// particle's position, the bound on dot(r, r), its spill slot and the list.
+/// One particle's search: the candidates' coordinates (x, y, z of each in a row), its spill
+/// slot and the list. Its position and bound travel as arguments, in registers: read from
+/// this struct in memory with wide loads, they stalled on the scalar stores that wrote them
+/// (a failed store forwarding per cell: a quarter of `neighbor_pass`'s samples).
 #[cfg(target_arch = "x86_64")]
 struct Search<'a, 'b> {
     coords: &'a [f32],
-    point: [f32; 3],
-    bound: f32,
     spill: u32,
     list: &'a ScatterU32<'b>,
 }
@@ -103,16 +97,16 @@ struct Search<'a, 'b> {
 #[cfg(target_arch = "x86_64")]
 impl<'a, 'b> Search<'a, 'b> {
     #[inline(always)]
-    fn parts(&self) -> (&'a [f32], [f32; 3], f32, u32, &'a ScatterU32<'b>) {
-        (self.coords, self.point, self.bound, self.spill, self.list)
+    fn parts(&self) -> (&'a [f32], u32, &'a ScatterU32<'b>) {
+        (self.coords, self.spill, self.list)
     }
 }
 
 /// The loop as written, for candidates `start .. end` (a group the vector path cannot store).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn append_scalar(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u32) -> u32 {
-    let (coords, point, bound, spill, list) = search.parts();
+fn append_scalar(search: &Search<'_, '_>, point: [f32; 3], bound: f32, (start, end): (u32, u32), mut slot: u32) -> u32 {
+    let (coords, spill, list) = search.parts();
     for j in start..end {
         let k = 3 * j as usize;
         let r = [point[0] - coords[k], point[1] - coords[k + 1], point[2] - coords[k + 2]];
@@ -159,8 +153,14 @@ fn load_mask(floats: u32, from: u32) -> u16 {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]
 #[inline]
-fn append_within_avx512(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u32) -> u32 {
-    let (coords, point, bound, spill, list) = search.parts();
+fn append_within_avx512(
+    search: &Search<'_, '_>,
+    point: [f32; 3],
+    bound: f32,
+    (start, end): (u32, u32),
+    mut slot: u32,
+) -> u32 {
+    let (coords, spill, list) = search.parts();
     use std::arch::x86_64::*;
     // SAFETY: each row of LANE_PICKS is 16 i32.
     let pick = |row: usize| unsafe { _mm512_loadu_epi32(LANE_PICKS[row].as_ptr()) };
@@ -179,7 +179,7 @@ fn append_within_avx512(search: &Search<'_, '_>, start: u32, end: u32, mut slot:
         let n = (end - s).min(16);
         if slot.saturating_add(n) > spill || spill as usize >= stored {
             // Stores that `min(slot, spill)` or the list's end would redirect: as written.
-            return append_scalar(search, s, end, slot);
+            return append_scalar(search, point, bound, (s, end), slot);
         }
         let floats = 3 * n;
         // SAFETY: `s + n <= end <= coords.len() / 3`; masked-off lanes are not read.
@@ -261,8 +261,14 @@ static COMPRESS_PICKS: [u64; 256] = compress_picks();
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
 #[inline]
-fn append_within_avx2(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u32) -> u32 {
-    let (coords, point, bound, spill, list) = search.parts();
+fn append_within_avx2(
+    search: &Search<'_, '_>,
+    point: [f32; 3],
+    bound: f32,
+    (start, end): (u32, u32),
+    mut slot: u32,
+) -> u32 {
+    let (coords, spill, list) = search.parts();
     use std::arch::x86_64::*;
     let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     // After the blends, lane p of coordinate c's register holds candidate (8r + p - c) / 3
@@ -284,7 +290,7 @@ fn append_within_avx2(search: &Search<'_, '_>, start: u32, end: u32, mut slot: u
         if slot.saturating_add(8) > spill || spill as usize >= stored {
             // Fewer than eight slots before the spill slot, or a list ending before it: as
             // written.
-            return append_scalar(search, s, end, slot);
+            return append_scalar(search, point, bound, (s, end), slot);
         }
         // SAFETY: `s + n <= end <= candidates`: whole loads where eight candidates remain in
         // the array (lanes past `n` are read but never accepted), masked loads otherwise.
