@@ -258,6 +258,21 @@ impl RustEmitter<'_> {
         self.locals[id].name.clone()
     }
 
+    /// The variable a local or output assignment writes, and its type.
+    pub(crate) fn assign_target(&self, place: &Place) -> (TokenStream, Ty) {
+        match place {
+            Place::Local(id) => {
+                let n = self.local(*id);
+                (quote!(#n), self.locals[*id].ty)
+            }
+            Place::Field(k) => {
+                let n = out_ident(&self.params[*k]);
+                (quote!(#n), self.params[*k].ty)
+            }
+            Place::Scatter(..) | Place::Pair(..) => unreachable!("stores, not assignments to a variable"),
+        }
+    }
+
     pub(crate) fn stmt(&self, s: &Stmt) -> TokenStream {
         let rt = self.rt;
         match s {
@@ -285,17 +300,7 @@ impl RustEmitter<'_> {
                         quote_spanned!(*span=> #col.write_pair(#pair, #v);)
                     }
                     Place::Local(_) | Place::Field(_) => {
-                        let (target, ty) = match place {
-                            Place::Local(id) => {
-                                let n = self.local(*id);
-                                (quote!(#n), self.locals[*id].ty)
-                            }
-                            Place::Field(k) => {
-                                let n = out_ident(&self.params[*k]);
-                                (quote!(#n), self.params[*k].ty)
-                            }
-                            Place::Scatter(..) | Place::Pair(..) => unreachable!("handled above"),
-                        };
+                        let (target, ty) = self.assign_target(place);
                         match op {
                             None => quote_spanned!(*span=> #target = #v;),
                             Some(op) => {
@@ -673,17 +678,23 @@ impl RustEmitter<'_> {
     }
 }
 
+impl<'a> RustEmitter<'a> {
+    /// The emitter of kernel `k`'s body.
+    fn for_kernel(k: &'a Kernel, rt: &'a TokenStream) -> Self {
+        RustEmitter {
+            rt,
+            params: &k.params,
+            locals: &k.locals,
+            neighbor_vars: neighbor_vars(&k.body),
+            checked_range_vars: Vec::new(),
+            own_reads_hoisted: false,
+        }
+    }
+}
+
 /// The number of the kernel's loops the CPU code runs in batches (pair_batch.rs).
 pub fn batched_loop_count(k: &Kernel, rt: &TokenStream) -> u32 {
-    let em = RustEmitter {
-        rt,
-        params: &k.params,
-        locals: &k.locals,
-        neighbor_vars: neighbor_vars(&k.body),
-        checked_range_vars: Vec::new(),
-        own_reads_hoisted: false,
-    };
-    crate::pair_batch::batched_loops(&em, &k.body)
+    crate::pair_batch::batched_loops(&RustEmitter::for_kernel(k, rt), &k.body)
 }
 
 /// The generated CPU function pair of a kernel.
@@ -693,14 +704,7 @@ pub fn kernel_cpu(
     cpu_name: &syn::Ident,
     body_name: &syn::Ident,
 ) -> syn::Result<TokenStream> {
-    let em = RustEmitter {
-        rt,
-        params: &k.params,
-        locals: &k.locals,
-        neighbor_vars: neighbor_vars(&k.body),
-        checked_range_vars: Vec::new(),
-        own_reads_hoisted: false,
-    };
+    let em = RustEmitter::for_kernel(k, rt);
     let mut bind = Vec::new();
     let mut outs = Vec::new();
     let mut out_init = Vec::new();

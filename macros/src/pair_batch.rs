@@ -10,7 +10,7 @@
 //! Cheap loops (a solver's velocity update: loads, multiplies, adds) are left as written:
 //! there the second pass only adds memory traffic (twice as slow, measured).
 
-use crate::emit_rust::{RustEmitter, col_ident, out_ident, own_read_ident, pair_ident, visit_stmts};
+use crate::emit_rust::{RustEmitter, col_ident, own_read_ident, pair_ident, visit_stmts};
 use crate::ir::*;
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote, quote_spanned};
@@ -185,17 +185,7 @@ impl RustEmitter<'_> {
                     cond,
                     span,
                 } => {
-                    let (target, target_ty) = match place {
-                        Place::Local(id) => {
-                            let n = self.local(*id);
-                            (quote!(#n), self.locals[*id].ty)
-                        }
-                        Place::Field(k) => {
-                            let n = out_ident(&self.params[*k]);
-                            (quote!(#n), self.params[*k].ty)
-                        }
-                        Place::Scatter(..) | Place::Pair(..) => unreachable!("not a sum"),
-                    };
+                    let (target, target_ty) = self.assign_target(place);
                     let ty = if value.ty.is_known() { value.ty } else { target_ty };
                     let (t, zero) = (self.ty(ty)?, self.zero(ty));
                     let v = this.expr(value);
